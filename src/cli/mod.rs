@@ -1,0 +1,50 @@
+//! Argument definitions and the subcommands.
+
+mod args;
+mod model_cmd;
+mod replay_cmd;
+
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+
+/// Planned, safe impacts for a torque-controlled Franka Emika Panda.
+#[derive(Parser, Debug)]
+#[command(name = "preimpact", version, about)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Kinematics and dynamics of the model at one state: pose and Jacobian of a frame, M(q), g(q),
+    /// and with --dq/--ddq the RNEA torque, friction and J̇q̇.
+    Model(model_cmd::ModelArgs),
+    /// Replays a recording (t,q1..,dq1..,tau1.. CSV) through RNEA + friction and prints the
+    /// per-joint RMS torque residual.
+    ReplayDynamics(replay_cmd::ReplayArgs),
+    /// Lists the model's frames (name, kind, parent joint).
+    Frames {
+        /// URDF to load instead of the bundled models/panda.urdf.
+        #[arg(long)]
+        urdf: Option<PathBuf>,
+    },
+}
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
+    match cli.command {
+        Command::Model(a) => model_cmd::run(a),
+        Command::ReplayDynamics(a) => replay_cmd::run(a),
+        Command::Frames { urdf } => {
+            let model = args::load_model(urdf.as_deref())?;
+            for f in &model.frames {
+                let parent = f
+                    .parent
+                    .map_or("world".to_owned(), |j| model.joints[j].name.clone());
+                println!("{}\t{:?}\t{parent}", f.name, f.kind);
+            }
+            Ok(())
+        }
+    }
+}

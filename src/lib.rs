@@ -1,0 +1,16 @@
+#![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
+
+pub mod algorithm;
+mod check;
+mod error;
+pub mod multibody;
+pub mod parsers;
+pub mod recording;
+pub mod spatial;
+
+pub use error::Error;
+pub use multibody::{
+    sample_models, Data, Frame, FrameKind, GazFriction, Joint, JointKind, JointLimits, Model,
+    Payload,
+};

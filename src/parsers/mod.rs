@@ -1,0 +1,3 @@
+//! Readers of robot descriptions. No parser type leaks out of this module.
+
+pub mod urdf;

@@ -1,0 +1,40 @@
+"""Shared fixtures: where the repository and the `preimpact` binary are."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def binary() -> Path:
+    """The CLI under test: $PREIMPACT_BIN, else the debug build that the test command makes."""
+    path = Path(os.environ.get("PREIMPACT_BIN", ROOT / "target" / "debug" / "preimpact"))
+    if not path.is_file():
+        pytest.fail(f"preimpact binary not found at {path}: build it first (cargo build)")
+    return path
+
+
+def run_cli(*args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
+    """Runs the CLI with a time limit and returns the completed process."""
+    proc = subprocess.run([str(binary()), *args], capture_output=True, text=True, timeout=120)
+    if check and proc.returncode != 0:
+        raise AssertionError(f"preimpact {' '.join(args)} failed: {proc.stderr.strip()}")
+    return proc
+
+
+def cli_json(*args: str) -> dict[str, Any]:
+    """Runs the CLI with --json and parses its one JSON object."""
+    out: dict[str, Any] = json.loads(run_cli(*args, "--json").stdout)
+    return out
+
+
+@pytest.fixture(scope="session")
+def root() -> Path:
+    return ROOT

@@ -30,7 +30,6 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-
 SOURCE_VERSION = "6.0.0"
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "models" / "panda.urdf"

@@ -147,7 +147,11 @@ impl<'a> Builder<'a> {
                 velocity: l.velocity,
                 effort: l.effort,
             };
-            if !continuous && !(limits.lower <= limits.upper) {
+            let ordered = matches!(
+                limits.lower.partial_cmp(&limits.upper),
+                Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+            );
+            if !continuous && !ordered {
                 return Err(Error::Urdf(format!(
                     "joint '{}': lower limit {} exceeds upper limit {}",
                     joint.name, limits.lower, limits.upper

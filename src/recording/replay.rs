@@ -29,14 +29,14 @@ pub fn replay_dynamics(
     let ddq = local_polynomial_derivative(&rec.t, &rec.dq, settings);
     let mut sum = vec![0.0; model.nv];
     let mut tau_f = vec![0.0; model.nv];
-    for k in 0..rec.len() {
-        rnea(model, data, &rec.q[k], &rec.dq[k], &ddq[k])?;
+    for (((q, dq), ddq), tau) in rec.q.iter().zip(&rec.dq).zip(&ddq).zip(&rec.tau) {
+        rnea(model, data, q, dq, ddq)?;
         if let Some(f) = friction {
-            f.torque_into(&rec.dq[k], &mut tau_f)?;
+            f.torque_into(dq, &mut tau_f)?;
         }
-        for i in 0..model.nv {
-            let r = rec.tau[k][i] - data.tau[i] - tau_f[i];
-            sum[i] += r * r;
+        for (i, s) in sum.iter_mut().enumerate() {
+            let r = tau[i] - data.tau[i] - tau_f[i];
+            *s += r * r;
         }
     }
     let n = rec.len() as f64;

@@ -64,9 +64,7 @@ def random_states(seed: int, n: int) -> list[tuple[Array, Array, Array]]:
     rng = np.random.default_rng(seed)
     lo, hi = model.lowerPositionLimit, model.upperPositionLimit
     vmax = model.velocityLimit
-    return [
-        (rng.uniform(lo, hi), rng.uniform(-vmax, vmax), rng.uniform(-10, 10, model.nv)) for _ in range(n)
-    ]
+    return [(rng.uniform(lo, hi), rng.uniform(-vmax, vmax), rng.uniform(-10, 10, model.nv)) for _ in range(n)]
 
 
 def check_state(q: Array, dq: Array, ddq: Array, payload: tuple[float, Array, Array] | None) -> None:
@@ -115,7 +113,9 @@ def test_against_pinocchio_with_payload(k: int) -> None:
 
 
 def erd_urdf() -> Path:
-    pattern = "lib/python3*/site-packages/cmeel.prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf"
+    pattern = (
+        "lib/python3*/site-packages/cmeel.prefix/share/example-robot-data/robots/panda_description/urdf/panda.urdf"
+    )
     hits = sorted(Path(sys.prefix).glob(pattern))
     if not hits:
         pytest.fail("example-robot-data's panda.urdf not found: is example-robot-data installed in the venv?")

@@ -56,6 +56,16 @@ pub enum Error {
     /// `M⁻¹` was asked for before the current mass matrix was factorised.
     #[error("the mass matrix has not been factorised since it last changed (call compute_mass_cholesky)")]
     NotFactorised,
+    /// A scalar argument outside its domain.
+    #[error("{what} is {value}; expected {expected}")]
+    OutOfRange {
+        /// Which argument.
+        what: &'static str,
+        /// The value given.
+        value: f64,
+        /// The domain, in words.
+        expected: &'static str,
+    },
     /// A payload that no rigid body can have.
     #[error("invalid payload: {0}")]
     InvalidPayload(String),

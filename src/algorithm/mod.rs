@@ -4,12 +4,14 @@
 
 mod cholesky;
 mod crba;
+mod derivatives;
 mod jacobian;
 mod kinematics;
 mod rnea;
 
 pub use cholesky::{compute_mass_cholesky, mass_inverse_mul_mut};
 pub use crba::{compute_mass_and_gravity, crba};
+pub use derivatives::{frame_jacobian_derivative, mass_matrix_derivative};
 pub use jacobian::{frame_classical_acceleration_bias, frame_jacobian};
 pub use kinematics::{forward_kinematics, frame_placement};
 pub use rnea::{coriolis_torque, generalized_gravity, nonlinear_effects, rnea};

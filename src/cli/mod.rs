@@ -1,6 +1,7 @@
 //! Argument definitions and the subcommands.
 
 mod args;
+mod impact_cmd;
 mod model_cmd;
 mod replay_cmd;
 
@@ -23,6 +24,14 @@ enum Command {
     /// Replays a recording (t,q1..,dq1..,tau1.. CSV) through RNEA + friction and prints the
     /// per-joint RMS torque residual.
     ReplayDynamics(replay_cmd::ReplayArgs),
+    /// The impulsive contact model (eq. 6–11) at one state: Ω, the impulse of an impact along a
+    /// surface normal, the joint-velocity jump, and the approach speed for a desired impulse or force.
+    Impact(impact_cmd::ImpactArgs),
+    /// Walker's dynamic impact measure w(q) (eq. 12) of a frame and its exact gradient.
+    Measure(impact_cmd::MeasureArgs),
+    /// Identifies the restitution coefficient e and the effective contact duration (the
+    /// force⇄impulse map) from recorded impacts.
+    Identify(impact_cmd::IdentifyArgs),
     /// Lists the model's frames (name, kind, parent joint).
     Frames {
         /// URDF to load instead of the bundled models/panda.urdf.
@@ -36,6 +45,9 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
     match cli.command {
         Command::Model(a) => model_cmd::run(a),
         Command::ReplayDynamics(a) => replay_cmd::run(a),
+        Command::Impact(a) => impact_cmd::run_impact(a),
+        Command::Measure(a) => impact_cmd::run_measure(a),
+        Command::Identify(a) => impact_cmd::run_identify(a),
         Command::Frames { urdf } => {
             let model = args::load_model(urdf.as_deref())?;
             for f in &model.frames {

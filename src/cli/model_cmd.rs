@@ -1,15 +1,14 @@
 //! `preimpact model`.
 
-use super::args::{load_model, parse_list};
+use super::args::{mat3, matrix_rows, parse_list, print_object, v3, RobotArgs};
 use clap::Args;
-use nalgebra::{Matrix3, Matrix6xX, Vector3};
+use nalgebra::Matrix6xX;
 use preimpact::algorithm::{
     compute_mass_and_gravity, frame_classical_acceleration_bias, frame_jacobian, frame_placement,
     rnea,
 };
-use preimpact::{sample_models, Data, GazFriction, Payload};
-use serde_json::{json, Value};
-use std::path::PathBuf;
+use preimpact::{sample_models, GazFriction};
+use serde_json::json;
 
 /// Arguments of `preimpact model`.
 #[derive(Args, Debug)]
@@ -26,44 +25,16 @@ pub struct ModelArgs {
     /// Frame whose pose and Jacobian are printed.
     #[arg(long, default_value = sample_models::PANDA_TCP)]
     frame: String,
-    /// Mass of a rigid payload [kg] (point mass unless --payload-inertia is given).
-    #[arg(long)]
-    payload_mass: Option<f64>,
-    /// Payload centre of mass x,y,z in the payload frame [m].
-    #[arg(long, allow_hyphen_values = true)]
-    payload_com: Option<String>,
-    /// Payload inertia about its centre of mass, ixx,iyy,izz,ixy,ixz,iyz [kg·m²].
-    #[arg(long, allow_hyphen_values = true)]
-    payload_inertia: Option<String>,
-    /// Frame the payload is attached to.
-    #[arg(long, default_value = sample_models::PANDA_TCP)]
-    payload_frame: String,
-    /// URDF to load instead of the bundled models/panda.urdf.
-    #[arg(long)]
-    urdf: Option<PathBuf>,
+    #[command(flatten)]
+    robot: RobotArgs,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
 }
 
-fn rows<const R: usize>(m: &nalgebra::DMatrix<f64>) -> Vec<Vec<f64>> {
-    let _ = R;
-    m.row_iter().map(|r| r.iter().copied().collect()).collect()
-}
-
-fn mat3(m: &Matrix3<f64>) -> Vec<Vec<f64>> {
-    (0..3)
-        .map(|r| (0..3).map(|c| m[(r, c)]).collect())
-        .collect()
-}
-
-fn v3(v: &Vector3<f64>) -> Vec<f64> {
-    v.iter().copied().collect()
-}
-
 /// Runs `preimpact model`.
 pub fn run(a: ModelArgs) -> Result<(), Box<dyn std::error::Error>> {
-    let model = load_model(a.urdf.as_deref())?;
+    let (model, mut data) = a.robot.load()?;
     let n = model.nv;
     let q = parse_list("q", &a.q, n)?;
     let dq =
@@ -76,37 +47,6 @@ pub fn run(a: ModelArgs) -> Result<(), Box<dyn std::error::Error>> {
         .map(|s| parse_list("ddq", s, n))
         .transpose()?;
     let frame = model.frame_id(&a.frame)?;
-    let mut data = Data::new(&model);
-    match (
-        a.payload_mass,
-        a.payload_com.as_deref(),
-        a.payload_inertia.as_deref(),
-    ) {
-        (None, None, None) => {}
-        (Some(mass), com, inertia) => {
-            let com = com
-                .map(|s| parse_list("payload-com", s, 3))
-                .transpose()?
-                .unwrap_or(vec![0.0; 3]);
-            let i = inertia
-                .map(|s| parse_list("payload-inertia", s, 6))
-                .transpose()?
-                .unwrap_or(vec![0.0; 6]);
-            let inertia_com = Matrix3::new(i[0], i[3], i[4], i[3], i[1], i[5], i[4], i[5], i[2]);
-            let pf = model.frame_id(&a.payload_frame)?;
-            data.set_payload(
-                &model,
-                pf,
-                Payload {
-                    mass,
-                    com: Vector3::new(com[0], com[1], com[2]),
-                    inertia_com,
-                },
-            )?;
-        }
-        (None, _, _) => return Err("--payload-com/--payload-inertia need --payload-mass".into()),
-    }
-
     compute_mass_and_gravity(&model, &mut data, &q)?;
     let placement = frame_placement(&model, &data, frame);
     let mut jac = Matrix6xX::zeros(n);
@@ -115,8 +55,8 @@ pub fn run(a: ModelArgs) -> Result<(), Box<dyn std::error::Error>> {
         "frame": a.frame,
         "position": v3(&placement.translation),
         "rotation": mat3(&placement.rotation),
-        "J": (0..6).map(|r| jac.row(r).iter().copied().collect::<Vec<f64>>()).collect::<Vec<_>>(),
-        "M": rows::<0>(&data.mass_matrix),
+        "J": matrix_rows(&jac),
+        "M": matrix_rows(&data.mass_matrix),
         "g": data.gravity_torque.iter().copied().collect::<Vec<f64>>(),
     });
     if dq.is_some() || ddq.is_some() {
@@ -135,18 +75,6 @@ pub fn run(a: ModelArgs) -> Result<(), Box<dyn std::error::Error>> {
             out["Jdot_dq"] = json!([v3(&b.linear), v3(&b.angular)].concat());
         }
     }
-    if a.json {
-        println!("{}", serde_json::to_string(&out)?);
-    } else {
-        print_text(&out);
-    }
+    print_object(&out, a.json)?;
     Ok(())
-}
-
-fn print_text(out: &Value) {
-    if let Value::Object(map) = out {
-        for (k, v) in map {
-            println!("{k}: {v}");
-        }
-    }
 }

@@ -1,0 +1,190 @@
+//! `preimpact impact`, `preimpact measure` and `preimpact identify`.
+
+use super::args::{finite, mat3, parse_list, print_object, v3, RobotArgs};
+use clap::Args;
+use nalgebra::Vector3;
+use preimpact::impact::{
+    approach_speed_for_impulse, compute_contact_terms, extract_impacts, identify,
+    impact_measure_at, impulse, read_impact_file, velocity_jump_into, ContactWorkspace,
+    ExtractionSettings, ImpactFile, ImpactMaterial, MeasureWorkspace,
+};
+use preimpact::sample_models;
+use serde_json::json;
+use std::path::PathBuf;
+
+/// Arguments of `preimpact impact`.
+#[derive(Args, Debug)]
+pub struct ImpactArgs {
+    /// Joint positions q1,...,qn [rad].
+    #[arg(long, allow_hyphen_values = true)]
+    q: String,
+    /// Joint velocities just before the impact [rad/s].
+    #[arg(long, allow_hyphen_values = true)]
+    dq: String,
+    /// Surface normal nx,ny,nz in world axes, any length: the surface's OUTWARD normal, pointing
+    /// from the surface towards the robot (a table top: 0,0,1). The tool approaches when its
+    /// velocity v has vᵀn < 0; the impulse on the robot is F̂ = ‖F̂‖ n̂ (eq. 10).
+    #[arg(long, allow_hyphen_values = true)]
+    normal: String,
+    /// Restitution coefficient e in [0, 1] (wood: 0.22, the paper's value).
+    #[arg(long)]
+    restitution: f64,
+    /// Contact frame (its origin is the contact point).
+    #[arg(long, default_value = sample_models::PANDA_TCP)]
+    frame: String,
+    /// Also print the approach speed along −n̂ that yields this impulse [N·s].
+    #[arg(long, conflicts_with = "desired_force")]
+    desired_impulse: Option<f64>,
+    /// Also print the impulse and approach speed for this peak force [N], through the
+    /// force⇄impulse map impulse = force · --contact-duration.
+    #[arg(long)]
+    desired_force: Option<f64>,
+    /// Effective contact duration T_eff = impulse / peak force [s] (see `preimpact identify`).
+    #[arg(long, default_value_t = ImpactMaterial::wood().effective_duration)]
+    contact_duration: f64,
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `preimpact impact`.
+pub fn run_impact(a: ImpactArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let (model, mut data) = a.robot.load()?;
+    let n = model.nv;
+    let q = parse_list("q", &a.q, n)?;
+    let dq = parse_list("dq", &a.dq, n)?;
+    let nv = parse_list("normal", &a.normal, 3)?;
+    let normal = Vector3::new(nv[0], nv[1], nv[2]);
+    let frame = model.frame_id(&a.frame)?;
+    let material = ImpactMaterial {
+        restitution: finite("restitution", a.restitution)?,
+        effective_duration: finite("contact-duration", a.contact_duration)?,
+    };
+    material.validate()?;
+    let mut ws = ContactWorkspace::new(&model);
+    let terms = compute_contact_terms(&model, &mut data, &mut ws, &q, &dq, frame)?;
+    let imp = impulse(&terms, &normal, material.restitution)?;
+    let mut jump = vec![0.0; n];
+    velocity_jump_into(&ws, &imp, &mut jump)?;
+    let mut out = json!({
+        "frame": a.frame,
+        "omega": mat3(&terms.omega),
+        "contact_velocity": v3(&terms.velocity),
+        "normal": v3(&imp.normal),
+        "normal_velocity": imp.normal_velocity,
+        "approaching": imp.approaching,
+        "impulse": imp.magnitude,
+        "peak_force": material.force_for_impulse(imp.magnitude),
+        "dq_jump": jump,
+    });
+    let desired = match (a.desired_impulse, a.desired_force) {
+        (Some(p), _) => Some(finite("desired-impulse", p)?),
+        (None, Some(f)) => {
+            let f = finite("desired-force", f)?;
+            if f < 0.0 {
+                return Err(format!("--desired-force is {f}; it must be ≥ 0 N").into());
+            }
+            out["desired_impulse"] = json!(material.impulse_for_force(f));
+            Some(material.impulse_for_force(f))
+        }
+        (None, None) => None,
+    };
+    if let Some(p) = desired {
+        out["approach_speed"] = json!(approach_speed_for_impulse(
+            &terms,
+            &normal,
+            material.restitution,
+            p
+        )?);
+    }
+    print_object(&out, a.json)?;
+    Ok(())
+}
+
+/// Arguments of `preimpact measure`.
+#[derive(Args, Debug)]
+pub struct MeasureArgs {
+    /// Joint positions q1,...,qn [rad].
+    #[arg(long, allow_hyphen_values = true)]
+    q: String,
+    /// Tool frame whose 6 × n Jacobian enters w.
+    #[arg(long, default_value = sample_models::PANDA_TCP)]
+    frame: String,
+    #[command(flatten)]
+    robot: RobotArgs,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `preimpact measure`.
+pub fn run_measure(a: MeasureArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let (model, mut data) = a.robot.load()?;
+    let q = parse_list("q", &a.q, model.nv)?;
+    let frame = model.frame_id(&a.frame)?;
+    let mut ws = MeasureWorkspace::new(&model);
+    let status = impact_measure_at(&model, &mut data, &mut ws, &q, frame)?;
+    let out = json!({
+        "frame": a.frame,
+        "status": status,
+        "w": ws.w,
+        "grad_w": ws.grad.iter().copied().collect::<Vec<f64>>(),
+    });
+    print_object(&out, a.json)?;
+    Ok(())
+}
+
+/// Arguments of `preimpact identify`.
+#[derive(Args, Debug)]
+pub struct IdentifyArgs {
+    /// CSV of impacts, either a table `v_before,v_after,peak_force,impulse` (one impact per row,
+    /// normal components, v_before < 0) or a raw log `t,v_n,f_n` (time [s], velocity along the
+    /// outward normal [m/s], normal force [N]) from which the impacts are cut out.
+    file: PathBuf,
+    /// Raw logs: force above which a contact starts [N] (it ends below half of it).
+    #[arg(long, default_value_t = ExtractionSettings::default().force_threshold)]
+    force_threshold: f64,
+    /// Raw logs: contacts closer than this are one impact [ms].
+    #[arg(long, default_value_t = 1000.0 * ExtractionSettings::default().merge_gap)]
+    merge_gap_ms: f64,
+    /// Raw logs: time skipped next to the contact before fitting velocities [ms].
+    #[arg(long, default_value_t = 1000.0 * ExtractionSettings::default().guard)]
+    guard_ms: f64,
+    /// Raw logs: length of the velocity-fit windows before and after the contact [ms].
+    #[arg(long, default_value_t = 1000.0 * ExtractionSettings::default().window)]
+    window_ms: f64,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `preimpact identify`.
+pub fn run_identify(a: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
+    for (flag, v) in [
+        ("force-threshold", a.force_threshold),
+        ("merge-gap-ms", a.merge_gap_ms),
+        ("guard-ms", a.guard_ms),
+        ("window-ms", a.window_ms),
+    ] {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(format!("--{flag} is {v}; a finite number ≥ 0 is required").into());
+        }
+    }
+    let samples = match read_impact_file(&a.file)? {
+        ImpactFile::Table(s) => s,
+        ImpactFile::Log { t, v_n, f_n } => {
+            let settings = ExtractionSettings {
+                force_threshold: a.force_threshold,
+                merge_gap: a.merge_gap_ms / 1000.0,
+                guard: a.guard_ms / 1000.0,
+                window: a.window_ms / 1000.0,
+            };
+            extract_impacts(&t, &v_n, &f_n, &settings)
+        }
+    };
+    let id = identify(&samples)?;
+    print_object(&serde_json::to_value(&id)?, a.json)?;
+    Ok(())
+}

@@ -1,0 +1,196 @@
+use crate::algorithm::{
+    compute_mass_and_gravity, frame_jacobian, frame_jacobian_derivative, mass_matrix_derivative,
+};
+use crate::{check, Data, Error, Model};
+use nalgebra::{DMatrix, DVector, Matrix6, Matrix6xX};
+
+/// Whether the measure could be evaluated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+pub enum MeasureStatus {
+    /// `w` and `∇w` are valid.
+    Ok,
+    /// The Jacobian lost rank (`J Jᵀ` not positive definite): `J⁺` and hence `w` are undefined;
+    /// `w` and `∇w` are set to 0 so that a task built on them does nothing.
+    Singular,
+}
+
+/// Preallocated buffers of [`impact_measure`], for one model. After [`MeasureWorkspace::new`]
+/// evaluations allocate nothing.
+#[derive(Clone, Debug)]
+pub struct MeasureWorkspace {
+    /// The measure `w(q)` of the last evaluation (eq. 12).
+    pub w: f64,
+    /// Its gradient `∇w(q)`, dim nv.
+    pub grad: DVector<f64>,
+    /// The frame Jacobian J (6 × nv) of the last evaluation.
+    pub jacobian: Matrix6xX<f64>,
+    x: Matrix6xX<f64>,
+    bt: Matrix6xX<f64>,
+    ct: Matrix6xX<f64>,
+    p: DMatrix<f64>,
+    q: Matrix6xX<f64>,
+    t: Matrix6xX<f64>,
+    dm: DMatrix<f64>,
+    dj: Matrix6xX<f64>,
+}
+
+impl MeasureWorkspace {
+    /// Buffers for `model`.
+    pub fn new(model: &Model) -> Self {
+        let n = model.nv;
+        Self {
+            w: 0.0,
+            grad: DVector::zeros(n),
+            jacobian: Matrix6xX::zeros(n),
+            x: Matrix6xX::zeros(n),
+            bt: Matrix6xX::zeros(n),
+            ct: Matrix6xX::zeros(n),
+            p: DMatrix::zeros(n, n),
+            q: Matrix6xX::zeros(n),
+            t: Matrix6xX::zeros(n),
+            dm: DMatrix::zeros(n, n),
+            dj: Matrix6xX::zeros(n),
+        }
+    }
+}
+
+/// Relative pivot below which `J Jᵀ` counts as singular.
+const SINGULAR_PIVOT: f64 = 1e-10;
+
+/// Walker's dynamic impact measure (eq. 12) at `frame`,
+/// `w(q) = sqrt(det(J⁺ᵀ M Mᵀ J⁺))` with `J` the 6 × nv frame Jacobian and `J⁺ = Jᵀ(J Jᵀ)⁻¹`,
+/// and its exact gradient, into `ws.w` and `ws.grad`. Allocation-free.
+///
+/// Assumes [`compute_mass_and_gravity`] (or [`crate::algorithm::crba`]) was last called at the
+/// current q (a controller has just done so); [`impact_measure_at`] does it itself.
+///
+/// Gradient: with `X = J⁺ᵀ = G⁻¹J`, `G = J Jᵀ`, `B = M Xᵀ`, `A = BᵀB` (so `w = sqrt(det A)`),
+/// `∂w/∂q_k = w tr(A⁻¹ Bᵀ ∂B_k)`, which contracts to `w (⟨∂M_k, P⟩ + ⟨∂J_k, T⟩)` with
+/// `C = B A⁻¹`, `P = C X`, `R = G⁻¹ Cᵀ M`, `S = R Xᵀ`, `T = R − (S + Sᵀ) J`; `∂M_k` and `∂J_k` are
+/// the exact derivatives of [`mass_matrix_derivative`] and [`frame_jacobian_derivative`].
+pub fn impact_measure(
+    model: &Model,
+    data: &Data,
+    ws: &mut MeasureWorkspace,
+    frame: usize,
+) -> Result<MeasureStatus, Error> {
+    check::size("measure workspace", ws.grad.len(), model.nv)?;
+    if model.nv < 6 {
+        return Ok(singular(ws));
+    }
+    frame_jacobian(model, data, frame, &mut ws.jacobian)?;
+    let m = &data.mass_matrix;
+    let g = mul_transpose(&ws.jacobian, &ws.jacobian);
+    let scale = g.diagonal().amax().max(f64::MIN_POSITIVE);
+    let chol_g = match nalgebra::Cholesky::new(g) {
+        Some(c)
+            if c.l_dirty()
+                .diagonal()
+                .iter()
+                .all(|&l| l * l > SINGULAR_PIVOT * scale) =>
+        {
+            c
+        }
+        _ => return Ok(singular(ws)),
+    };
+    // w from two QR factorisations, which keeps the conditioning of J and M unsquared: with
+    // Jᵀ = Q R and M Jᵀ = Q₃ R₃, det(J⁺ᵀ M² J⁺) = det(R₃)² / det(R)⁴, so w = |det R₃| / det(R)².
+    ws.x.copy_from(&ws.jacobian);
+    let det_r = abs_det_r(&mut ws.x);
+    ws.bt.gemm(1.0, &ws.jacobian, m, 0.0);
+    let w = abs_det_r(&mut ws.bt) / (det_r * det_r);
+    ws.x.copy_from(&ws.jacobian);
+    chol_g.solve_mut(&mut ws.x);
+    // Bᵀ = X M (M is symmetric), kept as 6 × nv.
+    ws.bt.gemm(1.0, &ws.x, m, 0.0);
+    let Some(chol_a) = nalgebra::Cholesky::new(mul_transpose(&ws.bt, &ws.bt)) else {
+        return Ok(singular(ws));
+    };
+    ws.ct.copy_from(&ws.bt);
+    chol_a.solve_mut(&mut ws.ct);
+    ws.ct.tr_mul_to(&ws.x, &mut ws.p);
+    ws.q.gemm(1.0, &ws.ct, m, 0.0);
+    chol_g.solve_mut(&mut ws.q);
+    let s = mul_transpose(&ws.q, &ws.x);
+    ws.t.copy_from(&ws.q);
+    ws.t.gemm(-1.0, &(s + s.transpose()), &ws.jacobian, 1.0);
+    for k in 0..model.nv {
+        mass_matrix_derivative(model, data, k, &mut ws.dm)?;
+        frame_jacobian_derivative(model, data, frame, k, &mut ws.dj)?;
+        ws.grad[k] = w * (ws.dm.dot(&ws.p) + ws.dj.dot(&ws.t));
+    }
+    ws.w = w;
+    Ok(MeasureStatus::Ok)
+}
+
+/// `|det R|` of the QR factorisation of `aᵀ` (n × 6, n ≥ 6) by Householder reflections on the
+/// rows of `a`, which it overwrites. `|R_jj|` is the norm of what is left of column j at step j.
+fn abs_det_r(a: &mut Matrix6xX<f64>) -> f64 {
+    let n = a.ncols();
+    let mut det = 1.0;
+    for j in 0..6 {
+        let norm = (j..n).map(|c| a[(j, c)] * a[(j, c)]).sum::<f64>().sqrt();
+        det *= norm;
+        if norm == 0.0 {
+            return 0.0;
+        }
+        a[(j, j)] += if a[(j, j)] > 0.0 { norm } else { -norm };
+        let v2: f64 = (j..n).map(|c| a[(j, c)] * a[(j, c)]).sum();
+        for r in j + 1..6 {
+            let f = 2.0 * (j..n).map(|c| a[(j, c)] * a[(r, c)]).sum::<f64>() / v2;
+            for c in j..n {
+                a[(r, c)] -= f * a[(j, c)];
+            }
+        }
+    }
+    det
+}
+
+/// `a bᵀ` for two 6 × n matrices, without a temporary.
+fn mul_transpose(a: &Matrix6xX<f64>, b: &Matrix6xX<f64>) -> Matrix6<f64> {
+    let mut out = Matrix6::zeros();
+    for r in 0..6 {
+        for c in 0..6 {
+            out[(r, c)] = a.row(r).dot(&b.row(c));
+        }
+    }
+    out
+}
+
+fn singular(ws: &mut MeasureWorkspace) -> MeasureStatus {
+    ws.w = 0.0;
+    ws.grad.fill(0.0);
+    MeasureStatus::Singular
+}
+
+/// [`impact_measure`] at configuration `q`, computing the kinematics and M(q) first. Allocation-free.
+pub fn impact_measure_at(
+    model: &Model,
+    data: &mut Data,
+    ws: &mut MeasureWorkspace,
+    q: &[f64],
+    frame: usize,
+) -> Result<MeasureStatus, Error> {
+    compute_mass_and_gravity(model, data, q)?;
+    impact_measure(model, data, ws, frame)
+}
+
+/// The QP terms of eq. 16, `½ q̇ᵀ H q̇ + fᵀ q̇` with `H = Δt² ∇w ∇wᵀ` and `f = −w Δt ∇w`: the
+/// Hessian-free surrogate of maximising the linearised `w(q + Δt q̇)` (eq. 14–15). Allocation-free.
+pub fn impact_measure_qp_terms(
+    w: f64,
+    grad: &DVector<f64>,
+    dt: f64,
+    h: &mut DMatrix<f64>,
+    f: &mut DVector<f64>,
+) -> Result<(), Error> {
+    let n = grad.len();
+    check::size("H rows", h.nrows(), n)?;
+    check::size("H columns", h.ncols(), n)?;
+    check::size("f", f.len(), n)?;
+    h.fill(0.0);
+    h.ger(dt * dt, grad, grad, 0.0);
+    f.copy_from(grad);
+    *f *= -w * dt;
+    Ok(())
+}

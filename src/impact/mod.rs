@@ -1,0 +1,21 @@
+//! The paper's Section III: the impulsive contact model (eq. 6–11), the force⇄impulse map and its
+//! identification with the restitution coefficient, and Walker's dynamic impact measure (eq. 12)
+//! with its exact gradient and QP terms (eq. 16).
+
+mod contact;
+mod identification;
+mod material;
+mod measure;
+
+pub use contact::{
+    approach_speed_for_impulse, compute_contact_terms, impulse, velocity_jump_into, ContactTerms,
+    ContactWorkspace, Impulse,
+};
+pub use identification::{
+    extract_impacts, identify, read_impact_file, ExtractionSettings, Identification, ImpactFile,
+    ImpactSample,
+};
+pub use material::ImpactMaterial;
+pub use measure::{
+    impact_measure, impact_measure_at, impact_measure_qp_terms, MeasureStatus, MeasureWorkspace,
+};

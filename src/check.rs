@@ -29,3 +29,13 @@ pub(crate) fn joint_vector(what: &'static str, x: &[f64], required: usize) -> Re
         None => Ok(()),
     }
 }
+
+/// `Err(IndexOutOfRange)` unless `index < len`.
+#[inline]
+pub(crate) fn index(what: &'static str, index: usize, len: usize) -> Result<(), Error> {
+    if index < len {
+        Ok(())
+    } else {
+        Err(Error::IndexOutOfRange { what, index, len })
+    }
+}

@@ -35,6 +35,16 @@ pub enum Error {
         /// The length required.
         required: usize,
     },
+    /// An index past the end of what it indexes.
+    #[error("{what} {index} is out of range (there are {len})")]
+    IndexOutOfRange {
+        /// Which index.
+        what: &'static str,
+        /// The index given.
+        index: usize,
+        /// How many there are.
+        len: usize,
+    },
     /// An input holds NaN or ±∞.
     #[error("{what}[{index}] is not finite ({value})")]
     NotFinite {

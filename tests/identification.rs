@@ -76,6 +76,9 @@ fn no_usable_impact_is_an_error() {
     assert!(identify(&[]).is_err());
 }
 
+/// A log `(t, v_n, f_n)` and the truth `(e, T_eff)` of each impact in it.
+type Bounces = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<(f64, f64)>);
+
 /// A tool of mass `m` driven onto a Hunt–Crossley surface (`f = k δ^1.5 (1 + 1.5 α δ̇)`, the usual
 /// model of an impact: force continuous at touch-down, restitution `≈ 1 − α v`), integrated
 /// finely. Throughout, the controller (gravity compensated) accelerates it gently by `a`, which a
@@ -83,7 +86,7 @@ fn no_usable_impact_is_an_error() {
 /// with sensor noise and, per impact, the exact `(e, impulse / peak force)`, with e defined as
 /// eq. 10 needs it: `v⁺ = v⁻ + P/m` for the contact impulse P, at the impact instant (the force
 /// centroid), where `v⁻` is the velocity the free motion would have there.
-fn simulate_bounces(rng: &mut Rng, v0s: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<f64>, Vec<(f64, f64)>) {
+fn simulate_bounces(rng: &mut Rng, v0s: &[f64]) -> Bounces {
     let (m, k, alpha, a) = (3.0, 1.0e7, 15.0, 0.5);
     let dt = 1e-6;
     let (mut t_log, mut v_log, mut f_log, mut truth) =

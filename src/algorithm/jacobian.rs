@@ -14,7 +14,7 @@ pub fn frame_jacobian(
     j: &mut Matrix6xX<f64>,
 ) -> Result<(), Error> {
     check::size("jacobian columns", j.ncols(), model.nv)?;
-    check::size("frame index", frame.min(model.frames.len()), frame)?;
+    check::index("frame index", frame, model.frames.len())?;
     j.fill(0.0);
     let p = frame_placement(model, data, frame).translation;
     let mut k = model.frames[frame].parent;
@@ -46,7 +46,7 @@ pub fn frame_classical_acceleration_bias(
 ) -> Result<Motion, Error> {
     super::forward_kinematics(model, data, q)?;
     check::joint_vector("dq", v, model.nv)?;
-    check::size("frame index", frame.min(model.frames.len()), frame)?;
+    check::index("frame index", frame, model.frames.len())?;
     for (i, joint) in model.joints.iter().enumerate() {
         let s = data.motion_subspace[i] * v[i];
         let (vp, ap) = match joint.parent {

@@ -11,7 +11,10 @@ mod rnea;
 
 pub use cholesky::{compute_mass_cholesky, mass_inverse_mul_mut};
 pub use crba::{compute_mass_and_gravity, crba};
-pub use derivatives::{frame_jacobian_derivative, mass_matrix_derivative};
+pub use derivatives::{
+    frame_jacobian_derivative, frame_jacobian_derivative_dot, mass_matrix_derivative,
+    mass_matrix_derivative_dot,
+};
 pub use jacobian::{frame_classical_acceleration_bias, frame_jacobian};
 pub use kinematics::{forward_kinematics, frame_placement};
 pub use rnea::{coriolis_torque, generalized_gravity, nonlinear_effects, rnea};

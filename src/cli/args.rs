@@ -54,7 +54,7 @@ pub fn finite(flag: &str, v: f64) -> Result<f64, String> {
 #[derive(Args, Debug)]
 pub struct RobotArgs {
     /// Mass of a rigid payload [kg] (point mass unless --payload-inertia is given).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub payload_mass: Option<f64>,
     /// Payload centre of mass x,y,z in the payload frame [m].
     #[arg(long, allow_hyphen_values = true)]

@@ -27,20 +27,20 @@ pub struct ImpactArgs {
     #[arg(long, allow_hyphen_values = true)]
     normal: String,
     /// Restitution coefficient e in [0, 1] (wood: 0.22, the paper's value).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     restitution: f64,
     /// Contact frame (its origin is the contact point).
     #[arg(long, default_value = sample_models::PANDA_TCP)]
     frame: String,
     /// Also print the approach speed along −n̂ that yields this impulse [N·s].
-    #[arg(long, conflicts_with = "desired_force")]
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "desired_force")]
     desired_impulse: Option<f64>,
     /// Also print the impulse and approach speed for this peak force [N], through the
     /// force⇄impulse map impulse = force · --contact-duration.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     desired_force: Option<f64>,
     /// Effective contact duration T_eff = impulse / peak force [s] (see `preimpact identify`).
-    #[arg(long, default_value_t = ImpactMaterial::wood().effective_duration)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = ImpactMaterial::wood().effective_duration)]
     contact_duration: f64,
     #[command(flatten)]
     robot: RobotArgs,
@@ -144,16 +144,16 @@ pub struct IdentifyArgs {
     /// outward normal [m/s], normal force [N]) from which the impacts are cut out.
     file: PathBuf,
     /// Raw logs: force above which a contact starts [N] (it ends below half of it).
-    #[arg(long, default_value_t = ExtractionSettings::default().force_threshold)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = ExtractionSettings::default().force_threshold)]
     force_threshold: f64,
     /// Raw logs: contacts closer than this are one impact [ms].
-    #[arg(long, default_value_t = 1000.0 * ExtractionSettings::default().merge_gap)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0 * ExtractionSettings::default().merge_gap)]
     merge_gap_ms: f64,
     /// Raw logs: time skipped next to the contact before fitting velocities [ms].
-    #[arg(long, default_value_t = 1000.0 * ExtractionSettings::default().guard)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0 * ExtractionSettings::default().guard)]
     guard_ms: f64,
     /// Raw logs: length of the velocity-fit windows before and after the contact [ms].
-    #[arg(long, default_value_t = 1000.0 * ExtractionSettings::default().window)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0 * ExtractionSettings::default().window)]
     window_ms: f64,
     /// Print one JSON object instead of text.
     #[arg(long)]

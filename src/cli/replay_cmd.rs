@@ -12,7 +12,7 @@ pub struct ReplayArgs {
     /// Recording: CSV with header t,q1..qn,dq1..dqn,tau1..taun (SI units, increasing t).
     file: PathBuf,
     /// Half-width of the local-polynomial window that estimates q̈ from q̇ [ms].
-    #[arg(long, default_value_t = 1000.0 * DerivativeSettings::default().half_window)]
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0 * DerivativeSettings::default().half_window)]
     window_ms: f64,
     /// Degree of that local polynomial (≥ 1).
     #[arg(long, default_value_t = DerivativeSettings::default().degree)]

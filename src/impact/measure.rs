@@ -1,5 +1,6 @@
 use crate::algorithm::{
-    compute_mass_and_gravity, frame_jacobian, frame_jacobian_derivative, mass_matrix_derivative,
+    compute_mass_and_gravity, frame_jacobian, frame_jacobian_derivative_dot,
+    mass_matrix_derivative_dot,
 };
 use crate::{check, Data, Error, Model};
 use nalgebra::{DMatrix, DVector, Matrix6, Matrix6xX};
@@ -30,8 +31,6 @@ pub struct MeasureWorkspace {
     p: DMatrix<f64>,
     q: Matrix6xX<f64>,
     t: Matrix6xX<f64>,
-    dm: DMatrix<f64>,
-    dj: Matrix6xX<f64>,
 }
 
 impl MeasureWorkspace {
@@ -48,8 +47,6 @@ impl MeasureWorkspace {
             p: DMatrix::zeros(n, n),
             q: Matrix6xX::zeros(n),
             t: Matrix6xX::zeros(n),
-            dm: DMatrix::zeros(n, n),
-            dj: Matrix6xX::zeros(n),
         }
     }
 }
@@ -67,59 +64,41 @@ const SINGULAR_PIVOT: f64 = 1e-10;
 /// Gradient: with `X = J⁺ᵀ = G⁻¹J`, `G = J Jᵀ`, `B = M Xᵀ`, `A = BᵀB` (so `w = sqrt(det A)`),
 /// `∂w/∂q_k = w tr(A⁻¹ Bᵀ ∂B_k)`, which contracts to `w (⟨∂M_k, P⟩ + ⟨∂J_k, T⟩)` with
 /// `C = B A⁻¹`, `P = C X`, `R = G⁻¹ Cᵀ M`, `S = R Xᵀ`, `T = R − (S + Sᵀ) J`; `∂M_k` and `∂J_k` are
-/// the exact derivatives of [`mass_matrix_derivative`] and [`frame_jacobian_derivative`].
+/// the exact derivatives of [`crate::algorithm::mass_matrix_derivative`] and
+/// [`crate::algorithm::frame_jacobian_derivative`], contracted without being formed.
 pub fn impact_measure(
     model: &Model,
     data: &Data,
     ws: &mut MeasureWorkspace,
     frame: usize,
 ) -> Result<MeasureStatus, Error> {
-    check::size("measure workspace", ws.grad.len(), model.nv)?;
-    if model.nv < 6 {
+    let Some(chol_g) = value(model, data, ws, frame)? else {
         return Ok(singular(ws));
-    }
-    frame_jacobian(model, data, frame, &mut ws.jacobian)?;
-    let m = &data.mass_matrix;
-    let g = mul_transpose(&ws.jacobian, &ws.jacobian);
-    let scale = g.diagonal().amax().max(f64::MIN_POSITIVE);
-    let chol_g = match nalgebra::Cholesky::new(g) {
-        Some(c)
-            if c.l_dirty()
-                .diagonal()
-                .iter()
-                .all(|&l| l * l > SINGULAR_PIVOT * scale) =>
-        {
-            c
-        }
-        _ => return Ok(singular(ws)),
     };
-    // w from two QR factorisations, which keeps the conditioning of J and M unsquared: with
-    // Jᵀ = Q R and M Jᵀ = Q₃ R₃, det(J⁺ᵀ M² J⁺) = det(R₃)² / det(R)⁴, so w = |det R₃| / det(R)².
-    ws.x.copy_from(&ws.jacobian);
-    let det_r = abs_det_r(&mut ws.x);
-    ws.bt.gemm(1.0, &ws.jacobian, m, 0.0);
-    let w = abs_det_r(&mut ws.bt) / (det_r * det_r);
+    let (w, m) = (ws.w, &data.mass_matrix);
     ws.x.copy_from(&ws.jacobian);
     chol_g.solve_mut(&mut ws.x);
     // Bᵀ = X M (M is symmetric), kept as 6 × nv.
-    ws.bt.gemm(1.0, &ws.x, m, 0.0);
+    mul_into(&ws.x, m, &mut ws.bt);
     let Some(chol_a) = nalgebra::Cholesky::new(mul_transpose(&ws.bt, &ws.bt)) else {
         return Ok(singular(ws));
     };
     ws.ct.copy_from(&ws.bt);
     chol_a.solve_mut(&mut ws.ct);
     ws.ct.tr_mul_to(&ws.x, &mut ws.p);
-    ws.q.gemm(1.0, &ws.ct, m, 0.0);
+    mul_into(&ws.ct, m, &mut ws.q);
     chol_g.solve_mut(&mut ws.q);
     let s = mul_transpose(&ws.q, &ws.x);
-    ws.t.copy_from(&ws.q);
-    ws.t.gemm(-1.0, &(s + s.transpose()), &ws.jacobian, 1.0);
-    for k in 0..model.nv {
-        mass_matrix_derivative(model, data, k, &mut ws.dm)?;
-        frame_jacobian_derivative(model, data, frame, k, &mut ws.dj)?;
-        ws.grad[k] = w * (ws.dm.dot(&ws.p) + ws.dj.dot(&ws.t));
+    let sym = s + s.transpose();
+    for c in 0..model.nv {
+        let col = ws.q.column(c) - sym * ws.jacobian.column(c);
+        ws.t.set_column(c, &col);
     }
-    ws.w = w;
+    for k in 0..model.nv {
+        ws.grad[k] = w
+            * (mass_matrix_derivative_dot(model, data, k, &ws.p)?
+                + frame_jacobian_derivative_dot(model, data, frame, k, &ws.t)?);
+    }
     Ok(MeasureStatus::Ok)
 }
 
@@ -146,6 +125,15 @@ fn abs_det_r(a: &mut Matrix6xX<f64>) -> f64 {
     det
 }
 
+/// `out = a m` for a 6 × n and an n × n matrix. nalgebra's `gemm` hands dynamic sizes to
+/// `matrixmultiply`, which allocates packing buffers on every call; these sizes need none.
+fn mul_into(a: &Matrix6xX<f64>, m: &DMatrix<f64>, out: &mut Matrix6xX<f64>) {
+    for c in 0..m.ncols() {
+        let col = a * m.column(c);
+        out.set_column(c, &col);
+    }
+}
+
 /// `a bᵀ` for two 6 × n matrices, without a temporary.
 fn mul_transpose(a: &Matrix6xX<f64>, b: &Matrix6xX<f64>) -> Matrix6<f64> {
     let mut out = Matrix6::zeros();
@@ -155,6 +143,54 @@ fn mul_transpose(a: &Matrix6xX<f64>, b: &Matrix6xX<f64>) -> Matrix6<f64> {
         }
     }
     out
+}
+
+/// `w` alone (eq. 12) into `ws.w`, from the same assumptions as [`impact_measure`]; what a
+/// finite-difference gradient would evaluate 2n times. Allocation-free.
+pub fn impact_measure_value(
+    model: &Model,
+    data: &Data,
+    ws: &mut MeasureWorkspace,
+    frame: usize,
+) -> Result<MeasureStatus, Error> {
+    Ok(match value(model, data, ws, frame)? {
+        Some(_) => MeasureStatus::Ok,
+        None => singular(ws),
+    })
+}
+
+/// Jacobian, `w` into `ws.w`, and the Cholesky factor of `G = J Jᵀ` (`None`: J is rank deficient).
+fn value(
+    model: &Model,
+    data: &Data,
+    ws: &mut MeasureWorkspace,
+    frame: usize,
+) -> Result<Option<nalgebra::Cholesky<f64, nalgebra::U6>>, Error> {
+    check::size("measure workspace", ws.grad.len(), model.nv)?;
+    if model.nv < 6 {
+        return Ok(None);
+    }
+    frame_jacobian(model, data, frame, &mut ws.jacobian)?;
+    let g = mul_transpose(&ws.jacobian, &ws.jacobian);
+    let scale = g.diagonal().amax().max(f64::MIN_POSITIVE);
+    let chol_g = match nalgebra::Cholesky::new(g) {
+        Some(c)
+            if c.l_dirty()
+                .diagonal()
+                .iter()
+                .all(|&l| l * l > SINGULAR_PIVOT * scale) =>
+        {
+            c
+        }
+        _ => return Ok(None),
+    };
+    // w from two QR factorisations, which keeps the conditioning of J and M unsquared: with
+    // Jᵀ = Q R and M Jᵀ = Q₃ R₃, det(J⁺ᵀ M² J⁺) = det(R₃)² / det(R)⁴, so w = |det R₃| / det(R)².
+    ws.x.copy_from(&ws.jacobian);
+    let det_r = abs_det_r(&mut ws.x);
+    mul_into(&ws.jacobian, &data.mass_matrix, &mut ws.bt);
+    ws.w = abs_det_r(&mut ws.bt) / (det_r * det_r);
+    Ok(Some(chol_g))
 }
 
 fn singular(ws: &mut MeasureWorkspace) -> MeasureStatus {

@@ -17,5 +17,6 @@ pub use identification::{
 };
 pub use material::ImpactMaterial;
 pub use measure::{
-    impact_measure, impact_measure_at, impact_measure_qp_terms, MeasureStatus, MeasureWorkspace,
+    impact_measure, impact_measure_at, impact_measure_qp_terms, impact_measure_value,
+    MeasureStatus, MeasureWorkspace,
 };

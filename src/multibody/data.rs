@@ -75,11 +75,8 @@ impl Data {
         frame: usize,
         payload: Payload,
     ) -> Result<(), Error> {
-        let fr = model.frames.get(frame).ok_or(Error::SizeMismatch {
-            what: "frame index",
-            input: frame,
-            required: model.frames.len(),
-        })?;
+        crate::check::index("frame index", frame, model.frames.len())?;
+        let fr = &model.frames[frame];
         let check = |ok: bool, why: &str| {
             if ok {
                 Ok(())

@@ -25,6 +25,9 @@ pub struct Model {
     pub root_inertia: Inertia,
     /// Every URDF link, movable joint and fixed joint as a named frame.
     pub frames: Vec<Frame>,
+    /// One past the last joint of each joint's subtree: joints are numbered depth-first, so the
+    /// subtree of `i` is `i..subtree_end[i]` (Pinocchio `subtrees`, as a range).
+    pub subtree_end: Vec<usize>,
     /// Gravity acceleration in the world frame [m/s²] (Pinocchio's default `(0, 0, −9.81)`).
     pub gravity: Vector3<f64>,
 }
@@ -56,20 +59,10 @@ impl Model {
         self.joints.iter().position(|j| j.name == name)
     }
 
-    /// True if joint `ancestor` is `joint` or lies on its path to the root.
+    /// True if joint `ancestor` is `joint` or lies on its path to the root. O(1).
     #[inline]
     pub fn supports(&self, ancestor: usize, joint: usize) -> bool {
-        let mut j = Some(joint);
-        while let Some(k) = j {
-            if k == ancestor {
-                return true;
-            }
-            if k < ancestor {
-                return false;
-            }
-            j = self.joints[k].parent;
-        }
-        false
+        ancestor <= joint && joint < self.subtree_end[ancestor]
     }
 
     /// Lower position limits, one per joint.

@@ -185,6 +185,16 @@ fn convert(robot: &urdf_rs::Robot) -> Result<Model, Error> {
             return Err(Error::Urdf(format!("link '{}' is defined twice", l.name)));
         }
     }
+    for j in &robot.joints {
+        for (role, link) in [("parent", &j.parent.link), ("child", &j.child.link)] {
+            if !links.contains_key(link.as_str()) {
+                return Err(Error::Urdf(format!(
+                    "joint '{}': {role} link '{link}' does not exist",
+                    j.name
+                )));
+            }
+        }
+    }
     let mut children: HashMap<&str, Vec<&urdf_rs::Joint>> = HashMap::new();
     let mut is_child = HashMap::new();
     for j in &robot.joints {
@@ -227,6 +237,7 @@ fn convert(robot: &urdf_rs::Robot) -> Result<Model, Error> {
             inertias: Vec::new(),
             root_inertia: Inertia::zero(),
             frames: Vec::new(),
+            subtree_end: Vec::new(),
             gravity: Vector3::new(0.0, 0.0, -9.81),
         },
     };
@@ -251,7 +262,15 @@ fn convert(robot: &urdf_rs::Robot) -> Result<Model, Error> {
             )));
         }
     }
-    b.model.nq = b.model.joints.len();
-    b.model.nv = b.model.joints.len();
+    let n = b.model.joints.len();
+    b.model.nq = n;
+    b.model.nv = n;
+    // Joints were numbered depth-first, so each subtree is a contiguous range.
+    b.model.subtree_end = (1..=n).collect();
+    for i in (0..n).rev() {
+        if let Some(p) = b.model.joints[i].parent {
+            b.model.subtree_end[p] = b.model.subtree_end[p].max(b.model.subtree_end[i]);
+        }
+    }
     Ok(b.model)
 }

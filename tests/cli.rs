@@ -9,7 +9,6 @@ use preimpact::algorithm::{
     rnea,
 };
 use preimpact::{sample_models, Data, GazFriction};
-use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 const Q: [f64; 7] = [0.3, -0.4, 0.5, -1.8, 0.6, 1.9, -0.7];
@@ -17,7 +16,7 @@ const DQ: [f64; 7] = [0.5, -0.4, 0.3, -0.6, 0.7, -0.8, 0.9];
 const DDQ: [f64; 7] = [1.0, -2.0, 3.0, -1.0, 2.0, -3.0, 1.5];
 
 mod common;
-use common::{assert_close, list, matrix, numbers, run, run_err, run_json};
+use common::{assert_close, list, matrix, numbers, run_err, run_json};
 
 #[test]
 fn model_json_has_the_documented_keys() {

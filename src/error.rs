@@ -76,6 +76,9 @@ pub enum Error {
         /// The domain, in words.
         expected: &'static str,
     },
+    /// An optimisation problem or controller set-up that cannot be built as given.
+    #[error("invalid problem: {0}")]
+    InvalidProblem(String),
     /// A payload that no rigid body can have.
     #[error("invalid payload: {0}")]
     InvalidPayload(String),

@@ -4,6 +4,7 @@
 pub mod algorithm;
 mod check;
 mod error;
+pub mod hqp;
 pub mod impact;
 pub mod multibody;
 pub mod parsers;

@@ -1,0 +1,1 @@
+//! Strict hierarchical QP (eq. 1). Being written: see the HQP issue.

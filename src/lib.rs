@@ -8,8 +8,10 @@ pub mod hqp;
 pub mod impact;
 pub mod multibody;
 pub mod parsers;
+pub mod plan;
 pub mod recording;
 pub mod spatial;
+pub mod tasks;
 
 pub use error::Error;
 pub use multibody::{

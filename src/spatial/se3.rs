@@ -2,7 +2,7 @@ use nalgebra::{Matrix3, Vector3};
 
 /// A rigid transform `aMb`: maps coordinates in frame b to frame a, `p_a = R p_b + t`.
 /// Pinocchio's `SE3`; `oMi` / `liMi` fields of [`crate::Data`] hold values of this type.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Se3 {
     /// Rotation `aRb` (orientation of b in a).
     pub rotation: Matrix3<f64>,
@@ -98,4 +98,15 @@ pub fn axis_angle(axis: &Vector3<f64>, angle: f64) -> Matrix3<f64> {
         t * y * z + s * x,
         t * z * z + c,
     )
+}
+
+/// Rotation by the rotation vector `v` (angle `|v|` about `v/|v|`); identity for `v = 0`.
+#[inline]
+pub fn axis_angle_vector(v: &Vector3<f64>) -> Matrix3<f64> {
+    let angle = v.norm();
+    if angle < 1e-300 {
+        Matrix3::identity()
+    } else {
+        axis_angle(&(v / angle), angle)
+    }
 }

@@ -1,0 +1,315 @@
+use super::Segment;
+use crate::spatial::Se3;
+use nalgebra::{Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// Timing and geometry of an impact sequence.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlannerSettings {
+    /// Height of the pre-impact pose above the impact point, along the surface normal [m]. Default 0.03.
+    pub pre_impact_height: f64,
+    /// Duration of the move from wherever the tool is to the pre-impact pose [s]. Default 3.
+    pub move_duration: f64,
+    /// Shortest approach from the pre-impact pose to the surface [s]; the approach lasts
+    /// `max(this, 2 h / v)` so that the quintic reaches speed v without overshooting. Default 0.5.
+    pub min_approach_duration: f64,
+    /// Duration of the retreat from the surface to the pre-impact pose [s]. Default 1.
+    pub retreat_duration: f64,
+    /// Time between the starts of two impacts of one request [s] (the paper: 3 s); when an
+    /// approach and its retreat take longer, the next impact starts when the retreat ends. Default 3.
+    pub impact_period: f64,
+    /// Lowest and highest approach speed the planner accepts from the impact model [m/s].
+    /// Defaults 0.002 and 0.25.
+    pub min_approach_speed: f64,
+    /// See `min_approach_speed`.
+    pub max_approach_speed: f64,
+    /// How far past the surface the reference may continue before the impact counts as missed
+    /// and the tool retreats [m]. Default 0.01.
+    pub overshoot: f64,
+    /// Contact is detected when the tool is within this distance of the surface (or past it)
+    /// and its normal velocity has dropped below half the approach speed [m]. Default 0.005.
+    pub contact_band: f64,
+}
+
+impl Default for PlannerSettings {
+    fn default() -> Self {
+        Self {
+            pre_impact_height: 0.03,
+            move_duration: 3.0,
+            min_approach_duration: 0.5,
+            retreat_duration: 1.0,
+            impact_period: 3.0,
+            min_approach_speed: 0.002,
+            max_approach_speed: 0.25,
+            overshoot: 0.01,
+            contact_band: 0.005,
+        }
+    }
+}
+
+impl PlannerSettings {
+    /// Checks every field's domain.
+    pub fn validate(&self) -> Result<(), crate::Error> {
+        let positive = [
+            ("planner.pre_impact_height", self.pre_impact_height),
+            ("planner.move_duration", self.move_duration),
+            ("planner.min_approach_duration", self.min_approach_duration),
+            ("planner.retreat_duration", self.retreat_duration),
+            ("planner.impact_period", self.impact_period),
+            ("planner.min_approach_speed", self.min_approach_speed),
+            ("planner.max_approach_speed", self.max_approach_speed),
+            ("planner.overshoot", self.overshoot),
+            ("planner.contact_band", self.contact_band),
+        ];
+        for (what, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(crate::Error::InvalidProblem(format!(
+                    "{what} must be finite and > 0, got {v}"
+                )));
+            }
+        }
+        if self.min_approach_speed > self.max_approach_speed {
+            return Err(crate::Error::InvalidProblem(
+                "planner.min_approach_speed exceeds planner.max_approach_speed".into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One requested impact (or series of impacts at one force).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ImpactRequest {
+    /// Impact point on the surface, world frame [m].
+    pub position: Vector3<f64>,
+    /// Outward surface normal (unit), world frame.
+    pub normal: Vector3<f64>,
+    /// Desired peak impact force [N].
+    pub force: f64,
+    /// How many impacts, `impact_period` apart.
+    pub repetitions: u32,
+}
+
+/// Where the sequence is. `as u8` gives the code the FMU reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum Phase {
+    /// Holding a pose, no request pending.
+    Hold = 0,
+    /// Moving to the pre-impact pose.
+    ToPreImpact = 1,
+    /// Waiting at the pre-impact pose for the next impact's start time.
+    Dwell = 2,
+    /// Moving along −n̂ towards the surface, reaching the planned speed at the surface.
+    Approach = 3,
+    /// Past the planned contact instant, still moving at the approach speed until contact.
+    Press = 4,
+    /// Moving back to the pre-impact pose after contact (or a missed impact).
+    Retreat = 5,
+}
+
+/// The measured tool state the planner watches for contact.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToolState {
+    /// Tool position, world frame [m].
+    pub position: Vector3<f64>,
+    /// Tool linear velocity, world frame [m/s].
+    pub velocity: Vector3<f64>,
+}
+
+/// What the tool should do now.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Reference {
+    /// Desired pose.
+    pub pose: Se3,
+    /// Desired world twist (linear, angular).
+    pub twist: Vector6<f64>,
+    /// Current phase.
+    pub phase: Phase,
+    /// Approach speed of the current or last impact [m/s] (0 before the first).
+    pub approach_speed: f64,
+}
+
+/// The impact-sequence state machine. Holds no heap data: it is `Copy`, so a controller snapshot
+/// is a plain copy.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Planner {
+    settings: PlannerSettings,
+    phase: Phase,
+    segment: Segment,
+    request: Option<ImpactRequest>,
+    pending: Option<ImpactRequest>,
+    done: u32,
+    next_start: f64,
+    approach_speed: f64,
+    press_start: Option<(f64, Vector3<f64>)>,
+    contacts: u32,
+    missed: u32,
+}
+
+impl Planner {
+    /// A planner holding `pose` from `t` on.
+    pub fn new(settings: PlannerSettings, pose: Se3, t: f64) -> Self {
+        Self {
+            settings,
+            phase: Phase::Hold,
+            segment: Segment::hold(pose, t),
+            request: None,
+            pending: None,
+            done: 0,
+            next_start: t,
+            approach_speed: 0.0,
+            press_start: None,
+            contacts: 0,
+            missed: 0,
+        }
+    }
+
+    /// The current phase.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// Impacts with detected contact, and impacts that overshot without contact, so far.
+    pub fn counts(&self) -> (u32, u32) {
+        (self.contacts, self.missed)
+    }
+
+    /// Queues a request; it starts now if the planner holds, else when the current one ends (a
+    /// newer pending request replaces an older one).
+    pub fn request(&mut self, request: ImpactRequest) {
+        self.pending = Some(request);
+    }
+
+    fn pre_impact(&self, r: &ImpactRequest) -> Se3 {
+        let hold = self.segment.end();
+        Se3::new(
+            hold.rotation,
+            r.position + r.normal * self.settings.pre_impact_height,
+        )
+    }
+
+    fn start_request(&mut self, t: f64, r: ImpactRequest, from: Se3) {
+        self.request = Some(r);
+        self.done = 0;
+        let target = Se3::new(
+            from.rotation,
+            r.position + r.normal * self.settings.pre_impact_height,
+        );
+        self.segment = Segment::new(from, target, t, self.settings.move_duration, 0.0);
+        self.phase = Phase::ToPreImpact;
+        self.next_start = t + self.settings.move_duration;
+    }
+
+    /// Advances to time `t` and returns the reference. `approach_speed(request)` is asked once per
+    /// impact, at the start of its approach, for the speed the impact model (eq. 10) gives for
+    /// the request's force along its normal; it is clamped to the settings' range. Allocation-free.
+    pub fn update(
+        &mut self,
+        t: f64,
+        tool: &ToolState,
+        approach_speed: &mut dyn FnMut(&ImpactRequest) -> f64,
+    ) -> Reference {
+        let s = self.settings;
+        // A pending request starts once nothing else runs.
+        if matches!(self.phase, Phase::Hold) {
+            if let Some(r) = self.pending.take() {
+                let (pose, _) = self.segment.eval(t);
+                self.start_request(t, r, pose);
+            }
+        }
+        loop {
+            let Some(r) = self.request else { break };
+            match self.phase {
+                Phase::ToPreImpact | Phase::Retreat if t >= self.segment.t_end() => {
+                    if self.done >= r.repetitions {
+                        self.finish(t);
+                    } else {
+                        self.phase = Phase::Dwell;
+                        let end = self.segment.end();
+                        self.segment = Segment::hold(end, self.segment.t_end());
+                    }
+                }
+                Phase::Dwell if t >= self.next_start => {
+                    let v = approach_speed(&r);
+                    let v = if v.is_finite() {
+                        v
+                    } else {
+                        s.min_approach_speed
+                    };
+                    let v = v.clamp(s.min_approach_speed, s.max_approach_speed);
+                    self.approach_speed = v;
+                    let h = s.pre_impact_height;
+                    let duration = s.min_approach_duration.max(2.0 * h / v);
+                    let from = self.pre_impact(&r);
+                    let to = Se3::new(from.rotation, r.position);
+                    self.segment = Segment::new(from, to, t, duration, v);
+                    self.phase = Phase::Approach;
+                    self.next_start = t + s.impact_period.max(duration + s.retreat_duration);
+                    self.press_start = None;
+                }
+                Phase::Approach if t >= self.segment.t_end() => {
+                    self.phase = Phase::Press;
+                    self.press_start = Some((self.segment.t_end(), self.segment.end().translation));
+                }
+                _ => break,
+            }
+        }
+        // Contact watch while going down.
+        if let (Some(r), Phase::Approach | Phase::Press) = (self.request, self.phase) {
+            let height = r.normal.dot(&(tool.position - r.position));
+            let vn = r.normal.dot(&tool.velocity);
+            let (reference, _) = self.reference_pose(t, &r);
+            let ref_depth = -r.normal.dot(&(reference.translation - r.position));
+            // In contact the surface stops the tool; without a surface it keeps following the
+            // reference past it, which is a miss once the reference is `overshoot` deep.
+            let contact = height <= s.contact_band && vn > -0.5 * self.approach_speed;
+            let missed = ref_depth >= s.overshoot;
+            if contact || missed {
+                if contact {
+                    self.contacts += 1;
+                } else {
+                    self.missed += 1;
+                }
+                self.done += 1;
+                let back = self.pre_impact(&r);
+                self.segment = Segment::new(reference, back, t, s.retreat_duration, 0.0);
+                self.phase = Phase::Retreat;
+                self.press_start = None;
+            }
+        }
+        let (pose, twist) = match self.request {
+            Some(r) => self.reference_pose(t, &r),
+            None => self.segment.eval(t),
+        };
+        Reference {
+            pose,
+            twist,
+            phase: self.phase,
+            approach_speed: self.approach_speed,
+        }
+    }
+
+    fn reference_pose(&self, t: f64, r: &ImpactRequest) -> (Se3, Vector6<f64>) {
+        match (self.phase, self.press_start) {
+            (Phase::Press, Some((t0, p0))) => {
+                // Keep moving into the surface at the approach speed.
+                let v = -r.normal * self.approach_speed;
+                let pose = Se3::new(self.segment.end().rotation, p0 + v * (t - t0));
+                (pose, Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0))
+            }
+            _ => self.segment.eval(t),
+        }
+    }
+
+    fn finish(&mut self, t: f64) {
+        let end = self.segment.end();
+        self.segment = Segment::hold(end, t);
+        self.request = None;
+        self.phase = Phase::Hold;
+        if let Some(r) = self.pending.take() {
+            self.start_request(t, r, end);
+        }
+    }
+}

@@ -1,0 +1,18 @@
+//! The tasks of the paper's stack, each writing its rows `(A, b)` of a least-squares objective
+//! `½‖A χ − b‖²` in the joint velocity χ = q̇ into a caller's buffer (weights enter as a `√w`
+//! row scaling), and the joint-velocity bounds every level obeys. Allocation-free.
+//!
+//! Level 1 is [`clik`] (eq. 4); level 2 is β · [`impact_measure`] (eq. 16) + α ·
+//! [`joint_midrange`] (eq. 17) + [`damping`].
+
+pub mod clik;
+pub mod damping;
+pub mod impact_measure;
+pub mod joint_midrange;
+pub mod limits;
+
+pub use clik::{pose_error, write_clik_rows};
+pub use damping::write_damping_rows;
+pub use impact_measure::write_impact_measure_rows;
+pub use joint_midrange::write_midrange_rows;
+pub use limits::{velocity_bounds_into, VelocityBoundSettings};

@@ -219,8 +219,7 @@ impl Planner {
                 self.start_request(t, r, pose);
             }
         }
-        loop {
-            let Some(r) = self.request else { break };
+        while let Some(r) = self.request {
             match self.phase {
                 Phase::ToPreImpact | Phase::Retreat if t >= self.segment.t_end() => {
                     if self.done >= r.repetitions {

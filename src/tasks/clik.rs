@@ -14,25 +14,34 @@ pub fn pose_error(desired: &Se3, current: &Se3) -> Vector6<f64> {
     Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
 }
 
+/// What eq. 4 is made of at one instant.
+#[derive(Clone, Copy, Debug)]
+pub struct ClikTerms<'a> {
+    /// The tool's 6 × n world-aligned Jacobian J.
+    pub jacobian: &'a Matrix6xX<f64>,
+    /// The desired twist ẋ_d (linear, angular; world).
+    pub desired_twist: Vector6<f64>,
+    /// The pose error `x_d − x` of [`pose_error`].
+    pub error: Vector6<f64>,
+    /// The diagonal of K_p (linear, then angular) [1/s].
+    pub gains: Vector6<f64>,
+}
+
 /// Writes the CLIK rows (eq. 4) with weight `weight` into rows `row..row + 6` of `a` and `b`:
-/// `A = √w J`, `b = √w (ẋ_d + K_p e)` with `e` from [`pose_error`] and `gains` the diagonal of
-/// K_p (linear, then angular) [1/s]. Allocation-free.
+/// `A = √w J`, `b = √w (ẋ_d + K_p e)`. Allocation-free.
 pub fn write_clik_rows(
     a: &mut DMatrix<f64>,
     b: &mut DVector<f64>,
     row: usize,
-    jacobian: &Matrix6xX<f64>,
-    desired_twist: &Vector6<f64>,
-    error: &Vector6<f64>,
-    gains: &Vector6<f64>,
+    terms: &ClikTerms,
     weight: f64,
 ) {
     let s = weight.sqrt();
     for r in 0..6 {
-        for c in 0..jacobian.ncols() {
-            a[(row + r, c)] = s * jacobian[(r, c)];
+        for c in 0..terms.jacobian.ncols() {
+            a[(row + r, c)] = s * terms.jacobian[(r, c)];
         }
-        b[row + r] = s * (desired_twist[r] + gains[r] * error[r]);
+        b[row + r] = s * (terms.desired_twist[r] + terms.gains[r] * terms.error[r]);
     }
 }
 

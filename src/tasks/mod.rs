@@ -11,7 +11,7 @@ pub mod impact_measure;
 pub mod joint_midrange;
 pub mod limits;
 
-pub use clik::{pose_error, write_clik_rows};
+pub use clik::{pose_error, write_clik_rows, ClikTerms};
 pub use damping::write_damping_rows;
 pub use impact_measure::write_impact_measure_rows;
 pub use joint_midrange::write_midrange_rows;

@@ -135,8 +135,10 @@ fn settings_are_validated() {
     s.validate().unwrap();
     s.impact_period = -1.0;
     assert!(s.validate().is_err());
-    let mut s = PlannerSettings::default();
-    s.min_approach_speed = 1.0;
+    let s = PlannerSettings {
+        min_approach_speed: 1.0,
+        ..PlannerSettings::default()
+    };
     assert!(s.validate().is_err());
 }
 

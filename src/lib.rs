@@ -3,6 +3,7 @@
 
 pub mod algorithm;
 mod check;
+pub mod control;
 mod error;
 pub mod hqp;
 pub mod impact;
@@ -10,6 +11,7 @@ pub mod multibody;
 pub mod parsers;
 pub mod plan;
 pub mod recording;
+pub mod sim;
 pub mod spatial;
 pub mod tasks;
 

@@ -4,6 +4,7 @@ mod args;
 mod impact_cmd;
 mod model_cmd;
 mod replay_cmd;
+mod step_cmd;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -32,6 +33,12 @@ enum Command {
     /// Identifies the restitution coefficient e and the effective contact duration (the
     /// force⇄impulse map) from recorded impacts.
     Identify(impact_cmd::IdentifyArgs),
+    /// One control step of the controller built from a scenario: τ, q̇*, and for each HQP level
+    /// the data that define it, so the cascade can be re-solved independently.
+    Step(step_cmd::StepArgs),
+    /// Runs the controller in closed loop against the built-in rigid-body simulator (with a
+    /// table) and prints a summary; --csv logs every period.
+    Simulate(step_cmd::SimulateArgs),
     /// Lists the model's frames (name, kind, parent joint).
     Frames {
         /// URDF to load instead of the bundled models/panda.urdf.
@@ -48,6 +55,8 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
         Command::Impact(a) => impact_cmd::run_impact(a),
         Command::Measure(a) => impact_cmd::run_measure(a),
         Command::Identify(a) => impact_cmd::run_identify(a),
+        Command::Step(a) => step_cmd::run_step(a),
+        Command::Simulate(a) => step_cmd::run_simulate(a),
         Command::Frames { urdf } => {
             let model = args::load_model(urdf.as_deref())?;
             for f in &model.frames {

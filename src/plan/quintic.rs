@@ -1,5 +1,5 @@
 use crate::spatial::Se3;
-use nalgebra::{Rotation3, Vector3, Vector6};
+use nalgebra::{Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// A scalar quintic `p(t) = Σ c_k t^k` on `[0, T]` meeting position, velocity and acceleration
@@ -66,8 +66,7 @@ impl Segment {
         } else {
             0.0
         };
-        let turn = Rotation3::from_matrix_unchecked(end.rotation * start.rotation.transpose())
-            .scaled_axis();
+        let turn = crate::spatial::log3(&(end.rotation * start.rotation.transpose()));
         Self {
             start,
             end,

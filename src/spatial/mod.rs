@@ -8,4 +8,4 @@ mod se3;
 
 pub use inertia::{Inertia, WorldInertia};
 pub use motion::{Force, Motion};
-pub use se3::{axis_angle, axis_angle_vector, rpy_to_matrix, Se3};
+pub use se3::{axis_angle, axis_angle_vector, log3, rpy_to_matrix, Se3};

@@ -110,3 +110,68 @@ pub fn axis_angle_vector(v: &Vector3<f64>) -> Matrix3<f64> {
         axis_angle(&(v / angle), angle)
     }
 }
+
+/// The rotation vector of `r` (log map of SO(3)): angle ∈ [0, π] times the unit axis. Robust at
+/// 0 (no acos of a cosine rounded past 1) and at π (axis from the symmetric part).
+pub fn log3(r: &Matrix3<f64>) -> Vector3<f64> {
+    let s = Vector3::new(
+        r[(2, 1)] - r[(1, 2)],
+        r[(0, 2)] - r[(2, 0)],
+        r[(1, 0)] - r[(0, 1)],
+    ) * 0.5;
+    let c = ((r.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
+    let sn = s.norm();
+    let angle = sn.atan2(c);
+    if sn > 1e-6 || c > 0.0 {
+        // θ/sin θ → 1 as θ → 0; the series keeps full precision there.
+        let k = if angle < 1e-4 {
+            1.0 + angle * angle / 6.0
+        } else {
+            angle / sn
+        };
+        return s * k;
+    }
+    // θ near π: R ≈ 2 a aᵀ − I, so the axis is the largest column of (R + I)/2.
+    let b = (r + Matrix3::identity()) * 0.5;
+    let i = (0..3)
+        .max_by(|&x, &y| b[(x, x)].total_cmp(&b[(y, y)]))
+        .unwrap_or(0);
+    let mut axis = b.column(i).into_owned() / b[(i, i)].max(1e-300).sqrt();
+    if axis.dot(&s) < 0.0 {
+        axis = -axis;
+    }
+    axis.normalize() * angle
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log3_inverts_axis_angle_everywhere() {
+        let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+        for angle in [
+            0.0,
+            1e-12,
+            1e-7,
+            1e-3,
+            0.5,
+            2.0,
+            3.1,
+            std::f64::consts::PI - 1e-9,
+            std::f64::consts::PI,
+        ] {
+            let v = log3(&axis_angle(&axis, angle));
+            assert!(v.iter().all(|x| x.is_finite()), "angle {angle}");
+            assert!(
+                (v - axis * angle).norm() < 1e-9
+                    || (angle > 3.14 && (v + axis * angle).norm() < 1e-9),
+                "angle {angle}: {v}"
+            );
+        }
+        // A rotation whose trace rounds past 3 must not give NaN.
+        let mut r = Matrix3::identity();
+        r[(0, 0)] = 1.0 + 1e-15;
+        assert!(log3(&r).iter().all(|x| x.is_finite()));
+    }
+}

@@ -1,7 +1,7 @@
 //! Closed-loop inverse kinematics, eq. 4: `min ‖J q̇ − (ẋ_d + K_p (x_d − x))‖²`.
 
 use crate::spatial::Se3;
-use nalgebra::{DMatrix, DVector, Matrix6xX, Rotation3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix6xX, Vector6};
 
 /// The 6-D pose error `x_d − x` of eq. 4 in world axes, linear part first: the position error
 /// `p_d − p` and the orientation error as the rotation vector of `R_d Rᵀ` (the world-frame
@@ -9,8 +9,7 @@ use nalgebra::{DMatrix, DVector, Matrix6xX, Rotation3, Vector6};
 /// world-aligned Jacobian `J q̇ = ẋ_d + K_p e` drives `e → 0` exponentially for small errors.
 pub fn pose_error(desired: &Se3, current: &Se3) -> Vector6<f64> {
     let dp = desired.translation - current.translation;
-    let dr = Rotation3::from_matrix_unchecked(desired.rotation * current.rotation.transpose())
-        .scaled_axis();
+    let dr = crate::spatial::log3(&(desired.rotation * current.rotation.transpose()));
     Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
 }
 

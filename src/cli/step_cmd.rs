@@ -1,0 +1,220 @@
+//! `preimpact step` and `preimpact simulate`.
+
+use super::args::{matrix_rows, parse_list, print_object};
+use clap::Args;
+use preimpact::control::{Controller, Scenario, Targets};
+use preimpact::sim::{RigidSim, SimSettings};
+use preimpact::Data;
+use serde_json::json;
+use std::io::Write;
+use std::path::PathBuf;
+
+/// Arguments of `preimpact step`.
+#[derive(Args, Debug)]
+pub struct StepArgs {
+    /// Scenario JSON (see examples/); `{}` is valid and means every default.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Measured joint positions q1,...,qn [rad].
+    #[arg(long, allow_hyphen_values = true)]
+    q: String,
+    /// Measured joint velocities [rad/s].
+    #[arg(long, allow_hyphen_values = true)]
+    dq: String,
+    /// Time of the step [s].
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    t: f64,
+    /// Targets as JSON (fields of `Targets`: impact_position, impact_normal, impact_force,
+    /// impact_repetitions, impact_request, preconfigure).
+    #[arg(long)]
+    targets: Option<String>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `preimpact step`.
+pub fn run_step(a: StepArgs) -> Result<(), Box<dyn std::error::Error>> {
+    let scenario = Scenario::from_file(&a.scenario)?;
+    let mut ctl = Controller::new(scenario)?;
+    let n = ctl.model().nv;
+    let q = parse_list("q", &a.q, n)?;
+    let dq = parse_list("dq", &a.dq, n)?;
+    let targets: Targets = match &a.targets {
+        Some(t) => serde_json::from_str(t).map_err(|e| format!("--targets: {e}"))?,
+        None => Targets::default(),
+    };
+    let out = ctl.step(a.t, &q, &dq, &targets)?.clone();
+    let problem = ctl.hqp_problem();
+    let c = &problem.constraints;
+    let names: [&[(&str, usize)]; 2] = [
+        &[("clik", 6)],
+        &[("impact_measure", 1), ("joint_midrange", n), ("damping", n)],
+    ];
+    let mut levels = Vec::new();
+    for (k, level) in problem.levels.iter().enumerate() {
+        let mut row = 0;
+        let tasks: Vec<_> = names[k.min(1)]
+            .iter()
+            .map(|(name, rows)| {
+                let t = json!({"name": name, "rows": [row, row + rows]});
+                row += rows;
+                t
+            })
+            .collect();
+        let (ca, cb) = ctl.hqp_solver().carried_equalities(problem, k);
+        levels.push(json!({
+            "A": matrix_rows(&level.a),
+            "b": level.b.iter().copied().collect::<Vec<f64>>(),
+            "linear": level.linear.iter().copied().collect::<Vec<f64>>(),
+            "tasks": tasks,
+            "carried_A": matrix_rows(&ca),
+            "carried_b": cb.iter().copied().collect::<Vec<f64>>(),
+            "status": out.diagnostics.hqp_status[k],
+        }));
+    }
+    let result = json!({
+        "tau": out.tau,
+        "qdot_star": out.diagnostics.dq_star,
+        "q_star": out.diagnostics.q_star,
+        "levels": levels,
+        "bounds": {"lower": c.lower.iter().copied().collect::<Vec<f64>>(), "upper": c.upper.iter().copied().collect::<Vec<f64>>()},
+        "general": {
+            "C": matrix_rows(&c.c),
+            "lower": c.c_lower.iter().copied().collect::<Vec<f64>>(),
+            "upper": c.c_upper.iter().copied().collect::<Vec<f64>>(),
+        },
+        "diagnostics": out.diagnostics,
+    });
+    print_object(&result, a.json)?;
+    Ok(())
+}
+
+/// Arguments of `preimpact simulate`.
+#[derive(Args, Debug)]
+pub struct SimulateArgs {
+    /// Scenario JSON; its `schedule` requests the impacts.
+    #[arg(long)]
+    scenario: PathBuf,
+    /// Simulated duration [s].
+    #[arg(long)]
+    duration: f64,
+    /// Initial joint positions (default: a pose above the table) [rad].
+    #[arg(long, allow_hyphen_values = true)]
+    q0: Option<String>,
+    /// Table height [m] (the impact points of the schedule should lie on it).
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    table_height: f64,
+    /// Write one CSV row per control period here.
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A ready pose of the Panda with the tool pointing down, 0.2 m above the table at x ≈ 0.5 m.
+pub const READY: [f64; 7] = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
+
+/// Runs `preimpact simulate`.
+pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
+    if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) {
+        return Err(format!("--duration must be in (0, 3600] s, got {}", a.duration).into());
+    }
+    let scenario = Scenario::from_file(&a.scenario)?;
+    let dt = scenario.control_period;
+    let mut ctl = Controller::new(scenario.clone())?;
+    let model = ctl.model().clone();
+    let n = model.nv;
+    let q0 = match &a.q0 {
+        Some(s) => parse_list("q0", s, n)?,
+        None if n == 7 => READY.to_vec(),
+        None => return Err("--q0 is required for a model that is not the 7-joint Panda".into()),
+    };
+    let tool = model.frame_id(&scenario.tool_frame)?;
+    let mut data = Data::new(&model);
+    if let Some(p) = &scenario.payload {
+        let i = nalgebra::Matrix3::from_fn(|r, c| p.inertia[r][c]);
+        data.set_payload(
+            &model,
+            tool,
+            preimpact::Payload {
+                mass: p.mass,
+                com: p.com.into(),
+                inertia_com: i,
+            },
+        )?;
+    }
+    let settings = SimSettings {
+        table: Some(preimpact::sim::Table {
+            height: a.table_height,
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    let mut sim = RigidSim::new(model, data, tool, &q0, settings)?;
+    let mut csv = match &a.csv {
+        Some(p) => {
+            let mut f = std::io::BufWriter::new(
+                std::fs::File::create(p).map_err(|e| format!("{}: {e}", p.display()))?,
+            );
+            let head: Vec<String> = ["t".into()]
+                .into_iter()
+                .chain((1..=n).map(|i| format!("q{i}")))
+                .chain((1..=n).map(|i| format!("tau{i}")))
+                .chain(["tool_z", "ref_z", "force", "phase", "beta", "w"].map(String::from))
+                .collect();
+            writeln!(f, "{}", head.join(","))?;
+            Some(f)
+        }
+        None => None,
+    };
+    let steps = (a.duration / dt).round() as usize;
+    let targets = Targets::default();
+    let mut peak_tau = vec![0.0f64; n];
+    let mut peak_force = 0.0f64;
+    let mut track_sq = 0.0;
+    for k in 0..steps {
+        let t = k as f64 * dt;
+        let out = ctl.step(t, &sim.q, &sim.dq, &targets)?;
+        let tau = out.tau.clone();
+        let d = &out.diagnostics;
+        let err: f64 = (0..3)
+            .map(|i| (d.tool_position[i] - d.reference_position[i]).powi(2))
+            .sum();
+        track_sq += err;
+        for i in 0..n {
+            peak_tau[i] = peak_tau[i].max(tau[i].abs());
+        }
+        let (phase, beta, w, ref_z, tool_z) = (
+            d.phase as u8,
+            d.beta,
+            d.w,
+            d.reference_position[2],
+            d.tool_position[2],
+        );
+        sim.advance(&tau, dt)?;
+        peak_force = peak_force.max(sim.contact_force);
+        if let Some(f) = csv.as_mut() {
+            let mut row = vec![format!("{t:.4}")];
+            row.extend(sim.q.iter().map(|v| format!("{v:.6}")));
+            row.extend(tau.iter().map(|v| format!("{v:.4}")));
+            row.extend([tool_z, ref_z, sim.contact_force].map(|v| format!("{v:.6}")));
+            row.push(phase.to_string());
+            row.extend([beta, w].map(|v| format!("{v:.6e}")));
+            writeln!(f, "{}", row.join(","))?;
+        }
+    }
+    let d = &ctl.output().diagnostics;
+    let summary = json!({
+        "steps": steps,
+        "impacts_with_contact": d.impacts.0,
+        "impacts_missed": d.impacts.1,
+        "peak_abs_tau": peak_tau,
+        "peak_contact_force": peak_force,
+        "tracking_rms": (track_sq / steps.max(1) as f64).sqrt(),
+        "resyncs": ctl.state().resyncs,
+    });
+    print_object(&summary, a.json)?;
+    Ok(())
+}

@@ -1,0 +1,588 @@
+//! The paper's controller (Fig. 2): HQP (eq. 1) with CLIK (eq. 4) at level 1 and the
+//! pre-impact reconfiguration β·(eq. 16) + α·(eq. 17) at level 2, q̇* integrated into q*, and the
+//! joint impedance law (eq. 5).
+
+use super::{ImpedanceGains, Scenario, TorqueLimiter};
+use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
+use crate::hqp::{DenseHqp, HqpProblem, LevelStatus};
+use crate::impact::{
+    approach_speed_for_impulse, compute_contact_terms, impact_measure, ContactWorkspace,
+    MeasureStatus, MeasureWorkspace,
+};
+use crate::plan::{ImpactRequest, Phase, Planner, ToolState};
+use crate::tasks::{
+    pose_error, velocity_bounds_into, write_clik_rows, write_damping_rows,
+    write_impact_measure_rows, write_midrange_rows, ClikTerms,
+};
+use crate::{check, sample_models, Data, Error, Model, Payload};
+use nalgebra::{Matrix3, Matrix6xX, Vector3, Vector6};
+use serde::{Deserialize, Serialize};
+
+/// The runtime inputs besides the robot state: where and how hard to hit, and whether to
+/// pre-configure. The FMU's impact inputs map one to one onto these fields.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Targets {
+    /// Impact point on the surface, world frame [m].
+    pub impact_position: [f64; 3],
+    /// Outward surface normal, world frame (normalised internally).
+    pub impact_normal: [f64; 3],
+    /// Desired peak impact force [N].
+    pub impact_force: f64,
+    /// Impacts per request.
+    pub impact_repetitions: u32,
+    /// A request counter: each change requests one impact sequence with the values above.
+    pub impact_request: u64,
+    /// Pre-configuration on/off; `None` follows the scenario (`active` / `activate_at`).
+    pub preconfigure: Option<bool>,
+}
+
+impl Default for Targets {
+    fn default() -> Self {
+        Self {
+            impact_position: [0.5, 0.0, 0.0],
+            impact_normal: [0.0, 0.0, 1.0],
+            impact_force: 20.0,
+            impact_repetitions: 1,
+            impact_request: 0,
+            preconfigure: None,
+        }
+    }
+}
+
+/// Everything that evolves from step to step: a snapshot restores the controller exactly
+/// (the FMU's get/set state).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ControllerState {
+    /// Whether the first step has happened (q* starts at the first measured q).
+    pub initialized: bool,
+    /// Time of the last step [s].
+    pub t: f64,
+    /// The integrated reference q* [rad].
+    pub q_star: Vec<f64>,
+    /// The last HQP solution q̇* [rad/s].
+    pub dq_star: Vec<f64>,
+    /// The last torque command [N·m] (the rate limiter's anchor).
+    pub tau: Vec<f64>,
+    /// β ramp: value at the ramp's start, target, and start time.
+    pub beta_ramp: (f64, f64, f64),
+    /// The last `Targets::impact_request` seen.
+    pub last_request: u64,
+    /// Index of the next scheduled impact of the scenario.
+    pub next_scheduled: usize,
+    /// `w` at the first step (normalisation of eq. 16), 0 until known.
+    pub w_ref: f64,
+    /// Impulse predicted by eq. 10 for the current impact [N·s].
+    pub predicted_impulse: f64,
+    /// How often q* was reset to the measured q (tracking error above the limit).
+    pub resyncs: u64,
+    /// The impact-sequence planner.
+    pub planner: Option<Planner>,
+}
+
+/// What a step reports besides τ.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Diagnostics {
+    /// q* after this step [rad].
+    pub q_star: Vec<f64>,
+    /// q̇* of this step [rad/s].
+    pub dq_star: Vec<f64>,
+    /// Measured tool position [m] and linear, angular velocity (world) [m/s, rad/s].
+    pub tool_position: [f64; 3],
+    /// See `tool_position`.
+    pub tool_velocity: [f64; 6],
+    /// Reference tool position of the planner [m].
+    pub reference_position: [f64; 3],
+    /// Dynamic impact measure w(q*) (eq. 12), unnormalised.
+    pub w: f64,
+    /// ∇w(q*).
+    pub grad_w: Vec<f64>,
+    /// β in force this step.
+    pub beta: f64,
+    /// Planner phase.
+    pub phase: Phase,
+    /// Approach speed of the current impact [m/s].
+    pub approach_speed: f64,
+    /// Impulse eq. 10 predicts for it [N·s].
+    pub predicted_impulse: f64,
+    /// Status of each HQP level.
+    pub hqp_status: Vec<LevelStatus>,
+    /// Whether saturation or the rate limit changed τ.
+    pub torque_limited: bool,
+    /// Whether q* was reset to q this step.
+    pub resynced: bool,
+    /// Impacts with contact and impacts missed so far.
+    pub impacts: (u32, u32),
+}
+
+/// τ and diagnostics of one step.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct StepOutput {
+    /// Joint torque command [N·m]: finite and within the limits, always.
+    pub tau: Vec<f64>,
+    /// Diagnostics.
+    pub diagnostics: Diagnostics,
+}
+
+/// The controller. Built once from a [`Scenario`]; [`Controller::step`] allocates nothing and
+/// never reads the clock.
+pub struct Controller {
+    scenario: Scenario,
+    model: Model,
+    data: Data,
+    tool: usize,
+    gains: ImpedanceGains,
+    limiter: TorqueLimiter,
+    problem: HqpProblem,
+    hqp: DenseHqp,
+    measure: MeasureWorkspace,
+    contact: ContactWorkspace,
+    jac: Matrix6xX<f64>,
+    g: Vec<f64>,
+    lower: Vec<f64>,
+    upper: Vec<f64>,
+    state: ControllerState,
+    out: StepOutput,
+}
+
+fn smoothstep(x: f64) -> f64 {
+    let x = x.clamp(0.0, 1.0);
+    x * x * (3.0 - 2.0 * x)
+}
+
+impl Controller {
+    /// Builds the controller: loads the model, attaches the payload, allocates every buffer,
+    /// and checks the whole scenario.
+    pub fn new(scenario: Scenario) -> Result<Controller, Error> {
+        scenario.validate()?;
+        let model = match &scenario.urdf {
+            Some(p) => Model::from_urdf(p)?,
+            None => Model::from_urdf_str(sample_models::PANDA_URDF)?,
+        };
+        let n = model.nv;
+        let tool = model.frame_id(&scenario.tool_frame)?;
+        let mut data = Data::new(&model);
+        if let Some(p) = &scenario.payload {
+            let i = Matrix3::from_fn(|r, c| p.inertia[r][c]);
+            data.set_payload(
+                &model,
+                tool,
+                Payload {
+                    mass: p.mass,
+                    com: Vector3::from(p.com),
+                    inertia_com: i,
+                },
+            )?;
+        }
+        let gains = scenario.gains.gains(n)?;
+        let max = match &scenario.torque.max {
+            Some(m) => {
+                check::size("torque.max", m.len(), n)?;
+                m.clone()
+            }
+            None => model.effort_limit(),
+        };
+        if max.iter().any(|m| !(m.is_finite() && *m > 0.0)) {
+            return Err(Error::InvalidProblem(
+                "torque limits must be finite and > 0 (check the URDF efforts)".into(),
+            ));
+        }
+        let limiter = TorqueLimiter {
+            max,
+            rate: scenario.torque.rate_limit,
+        };
+        let general = if scenario.cartesian_limits.is_some() {
+            6
+        } else {
+            0
+        };
+        let problem = HqpProblem::new(n, &[6, 1 + 2 * n], general, 0)?;
+        let hqp = DenseHqp::new(&problem, scenario.hqp.clone())?;
+        let state = ControllerState {
+            initialized: false,
+            t: 0.0,
+            q_star: vec![0.0; n],
+            dq_star: vec![0.0; n],
+            tau: vec![0.0; n],
+            beta_ramp: (0.0, 0.0, f64::NEG_INFINITY),
+            last_request: 0,
+            next_scheduled: 0,
+            w_ref: 0.0,
+            predicted_impulse: 0.0,
+            resyncs: 0,
+            planner: None,
+        };
+        let out = StepOutput {
+            tau: vec![0.0; n],
+            diagnostics: Diagnostics {
+                q_star: vec![0.0; n],
+                dq_star: vec![0.0; n],
+                tool_position: [0.0; 3],
+                tool_velocity: [0.0; 6],
+                reference_position: [0.0; 3],
+                w: 0.0,
+                grad_w: vec![0.0; n],
+                beta: 0.0,
+                phase: Phase::Hold,
+                approach_speed: 0.0,
+                predicted_impulse: 0.0,
+                hqp_status: vec![LevelStatus::Optimal; 2],
+                torque_limited: false,
+                resynced: false,
+                impacts: (0, 0),
+            },
+        };
+        Ok(Controller {
+            measure: MeasureWorkspace::new(&model),
+            contact: ContactWorkspace::new(&model),
+            jac: Matrix6xX::zeros(n),
+            g: vec![0.0; n],
+            lower: vec![0.0; n],
+            upper: vec![0.0; n],
+            scenario,
+            model,
+            data,
+            tool,
+            gains,
+            limiter,
+            problem,
+            hqp,
+            state,
+            out,
+        })
+    }
+
+    /// The model the controller runs on.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The scenario it was built from.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The HQP problem of the last step (each level's rows, the bounds, the general rows).
+    pub fn hqp_problem(&self) -> &HqpProblem {
+        &self.problem
+    }
+
+    /// The dense HQP solver (for the optimality equalities it carried between levels).
+    pub fn hqp_solver(&self) -> &DenseHqp {
+        &self.hqp
+    }
+
+    /// The evolving state, for snapshots.
+    pub fn state(&self) -> &ControllerState {
+        &self.state
+    }
+
+    /// Restores a snapshot taken with [`Controller::state`] (sizes are checked).
+    pub fn restore(&mut self, state: &ControllerState) -> Result<(), Error> {
+        let n = self.model.nv;
+        for (what, v) in [
+            ("q_star", &state.q_star),
+            ("dq_star", &state.dq_star),
+            ("tau", &state.tau),
+        ] {
+            check::size(what, v.len(), n)?;
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(Error::InvalidProblem(format!(
+                    "snapshot: {what} is not finite"
+                )));
+            }
+        }
+        self.state = state.clone();
+        Ok(())
+    }
+
+    /// The last output (τ and diagnostics).
+    pub fn output(&self) -> &StepOutput {
+        &self.out
+    }
+
+    /// A safe command when no valid step can be taken: the last torque, rate limited towards
+    /// gravity compensation at the last valid q*, within the limits. Allocation-free.
+    pub fn hold_torque(&mut self) -> &[f64] {
+        let dt = self.scenario.control_period;
+        if self.state.initialized
+            && compute_mass_and_gravity(&self.model, &mut self.data, &self.state.q_star).is_ok()
+        {
+            for i in 0..self.model.nv {
+                self.out.tau[i] = self.data.gravity_torque[i];
+            }
+        } else {
+            self.out.tau.copy_from_slice(&self.state.tau);
+        }
+        self.limiter.apply(&mut self.out.tau, &self.state.tau, dt);
+        self.state.tau.copy_from_slice(&self.out.tau);
+        &self.out.tau
+    }
+
+    /// One control period at time `t` with the measured `q`, `q̇` and the `targets`.
+    /// Bad input (wrong sizes, NaN/Inf) returns `Err` and changes nothing. Allocation-free.
+    pub fn step(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        dq: &[f64],
+        targets: &Targets,
+    ) -> Result<&StepOutput, Error> {
+        let n = self.model.nv;
+        check::joint_vector("q", q, n)?;
+        check::joint_vector("dq", dq, n)?;
+        if !t.is_finite() {
+            return Err(Error::NotFinite {
+                what: "t",
+                index: 0,
+                value: t,
+            });
+        }
+        let tf = [targets.impact_force];
+        let target_values = targets
+            .impact_position
+            .iter()
+            .chain(&targets.impact_normal)
+            .chain(&tf);
+        if let Some((index, &value)) = target_values.enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(Error::NotFinite {
+                what: "targets",
+                index,
+                value,
+            });
+        }
+        let sc = &self.scenario;
+        let dt = sc.control_period;
+        let st = &mut self.state;
+
+        // Measured state: g(q) for eq. 5, the tool's pose and velocity for contact detection.
+        compute_mass_and_gravity(&self.model, &mut self.data, q)?;
+        self.g.copy_from_slice(self.data.gravity_torque.as_slice());
+        frame_jacobian(&self.model, &self.data, self.tool, &mut self.jac)?;
+        let tool_pose = frame_placement(&self.model, &self.data, self.tool);
+        let mut tool_twist = Vector6::zeros();
+        for c in 0..n {
+            tool_twist += self.jac.column(c) * dq[c];
+        }
+        if !st.initialized {
+            st.initialized = true;
+            st.q_star.copy_from_slice(q);
+            st.dq_star.fill(0.0);
+            for i in 0..n {
+                st.tau[i] = self.g[i].clamp(-self.limiter.max[i], self.limiter.max[i]);
+            }
+            st.planner = Some(Planner::new(sc.planner, tool_pose, t));
+            st.last_request = 0;
+        }
+        st.t = t;
+        let resynced = st
+            .q_star
+            .iter()
+            .zip(q)
+            .any(|(a, b)| (a - b).abs() > sc.max_tracking_error);
+        if resynced {
+            st.q_star.copy_from_slice(q);
+            st.resyncs += 1;
+        }
+
+        // Requests: the scenario's schedule, then the request counter of the inputs.
+        let planner = st
+            .planner
+            .as_mut()
+            .ok_or_else(|| Error::InvalidProblem("planner missing".into()))?;
+        while let Some(s) = sc.schedule.get(st.next_scheduled) {
+            if s.t > t {
+                break;
+            }
+            planner.request(ImpactRequest {
+                position: Vector3::from(s.position),
+                normal: Vector3::from(s.normal).normalize(),
+                force: s.force,
+                repetitions: s.repetitions,
+            });
+            st.next_scheduled += 1;
+        }
+        if targets.impact_request != st.last_request {
+            st.last_request = targets.impact_request;
+            let normal = Vector3::from(targets.impact_normal);
+            if normal.norm() > 1e-9 && targets.impact_force >= 0.0 {
+                planner.request(ImpactRequest {
+                    position: Vector3::from(targets.impact_position),
+                    normal: normal.normalize(),
+                    force: targets.impact_force,
+                    repetitions: targets.impact_repetitions.max(1),
+                });
+            }
+        }
+
+        // β: a smoothstep ramp towards the requested activation (no torque jump).
+        let pc = &sc.preconfiguration;
+        let active = targets
+            .preconfigure
+            .unwrap_or(pc.active || pc.activate_at.is_some_and(|ta| t >= ta));
+        let want = if active { pc.beta } else { 0.0 };
+        let (from, to, start) = st.beta_ramp;
+        let beta_now = from + (to - from) * smoothstep((t - start) / pc.ramp_time);
+        if want != to {
+            st.beta_ramp = (beta_now, want, t);
+        }
+        let (from, to, start) = st.beta_ramp;
+        let beta = from + (to - from) * smoothstep((t - start) / pc.ramp_time);
+
+        // Model terms at q*: M, J, w and ∇w (eq. 12) for the HQP.
+        compute_mass_and_gravity(&self.model, &mut self.data, &st.q_star)?;
+        let measure_ok = impact_measure(&self.model, &self.data, &mut self.measure, self.tool)?
+            == MeasureStatus::Ok;
+        let pose_star = frame_placement(&self.model, &self.data, self.tool);
+        if pc.normalize_measure && st.w_ref == 0.0 && measure_ok && self.measure.w > 0.0 {
+            st.w_ref = self.measure.w;
+        }
+        let scale = if pc.normalize_measure && st.w_ref > 0.0 {
+            1.0 / st.w_ref
+        } else {
+            1.0
+        };
+
+        // Planner; the impact model gives each approach its speed (eq. 10 inverted).
+        let (model, data, contact, tool, material) = (
+            &self.model,
+            &mut self.data,
+            &mut self.contact,
+            self.tool,
+            sc.material,
+        );
+        let q_star = &st.q_star;
+        let mut predicted = None;
+        let mut speed = |r: &ImpactRequest| -> f64 {
+            let zero = [0.0; 16];
+            let Ok(terms) = compute_contact_terms(
+                model,
+                data,
+                contact,
+                q_star,
+                &zero[..model.nv.min(16)],
+                tool,
+            ) else {
+                return f64::NAN;
+            };
+            let p = material.impulse_for_force(r.force);
+            let v = approach_speed_for_impulse(&terms, &r.normal, material.restitution, p)
+                .unwrap_or(f64::NAN);
+            predicted = Some((terms, r.normal));
+            v
+        };
+        let tool_state = ToolState {
+            position: tool_pose.translation,
+            velocity: tool_twist.fixed_rows::<3>(0).into_owned(),
+        };
+        let reference = planner.update(t, &tool_state, &mut speed);
+        if let Some((terms, normal)) = predicted {
+            let nwn = normal.dot(&(terms.omega * normal));
+            st.predicted_impulse = (1.0 + material.restitution) * reference.approach_speed / nwn;
+        }
+
+        // Level 1: CLIK (eq. 4) at q*.
+        let error = pose_error(&reference.pose, &pose_star);
+        let gains = Vector6::from_column_slice(&sc.clik.gains);
+        let [l1, l2] = &mut self.problem.levels[..] else {
+            return Err(Error::InvalidProblem("the HQP must have two levels".into()));
+        };
+        let clik = ClikTerms {
+            jacobian: &self.measure.jacobian,
+            desired_twist: reference.twist,
+            error,
+            gains,
+        };
+        write_clik_rows(&mut l1.a, &mut l1.b, 0, &clik, 1.0);
+        l1.linear.fill(0.0);
+        // Level 2: β · eq. 16 + α · eq. 17 + damping.
+        let grad_scaled = scale;
+        write_impact_measure_rows(
+            &mut l2.a,
+            &mut l2.b,
+            0,
+            self.measure.w * scale,
+            &self.measure.grad,
+            pc.horizon * grad_scaled,
+            beta,
+        );
+        write_midrange_rows(
+            &mut l2.a,
+            &mut l2.b,
+            1,
+            &self.model,
+            &st.q_star,
+            pc.horizon,
+            pc.alpha,
+        );
+        write_damping_rows(&mut l2.a, &mut l2.b, 1 + n, n, sc.damping);
+        l2.linear.fill(0.0);
+        // Constraints at every level: q̇ bounds from the joint limits, Cartesian velocity rows.
+        velocity_bounds_into(
+            &self.model,
+            &sc.bounds,
+            &st.q_star,
+            &mut self.lower,
+            &mut self.upper,
+        );
+        let c = &mut self.problem.constraints;
+        c.lower.copy_from_slice(&self.lower);
+        c.upper.copy_from_slice(&self.upper);
+        if let Some(lim) = &sc.cartesian_limits {
+            c.c.copy_from(&self.measure.jacobian);
+            for r in 0..6 {
+                let v = if r < 3 { lim.linear } else { lim.angular };
+                c.c_lower[r] = -v;
+                c.c_upper[r] = v;
+            }
+        }
+        let d = &mut self.out.diagnostics;
+        match self.hqp.solve(&self.problem) {
+            Ok(sol) => {
+                for i in 0..n {
+                    let v = sol.chi[i];
+                    st.dq_star[i] = if v.is_finite() { v } else { 0.0 };
+                }
+            }
+            Err(_) => {
+                // The model produced data the solver refuses (non-finite rows): hold q*.
+                st.dq_star.fill(0.0);
+                d.hqp_status.fill(LevelStatus::NumericalError);
+            }
+        }
+        // q̇* and its integral q*.
+        for i in 0..n {
+            st.q_star[i] += dt * st.dq_star[i];
+        }
+
+        // Low level, eq. 5, then the torque limits.
+        let out = &mut self.out;
+        self.gains
+            .torque_into(&st.q_star, &st.dq_star, q, dq, &self.g, &mut out.tau);
+        let limited = self.limiter.apply(&mut out.tau, &st.tau, dt);
+        st.tau.copy_from_slice(&out.tau);
+
+        let d = &mut out.diagnostics;
+        d.q_star.copy_from_slice(&st.q_star);
+        d.dq_star.copy_from_slice(&st.dq_star);
+        d.tool_position
+            .copy_from_slice(tool_pose.translation.as_slice());
+        d.tool_velocity.copy_from_slice(tool_twist.as_slice());
+        d.reference_position
+            .copy_from_slice(reference.pose.translation.as_slice());
+        d.w = self.measure.w;
+        d.grad_w.copy_from_slice(self.measure.grad.as_slice());
+        d.beta = beta;
+        d.phase = reference.phase;
+        d.approach_speed = reference.approach_speed;
+        d.predicted_impulse = st.predicted_impulse;
+        d.torque_limited = limited;
+        d.resynced = resynced;
+        d.impacts = planner_counts(&st.planner);
+        Ok(&self.out)
+    }
+}
+
+fn planner_counts(p: &Option<Planner>) -> (u32, u32) {
+    p.as_ref().map_or((0, 0), Planner::counts)
+}

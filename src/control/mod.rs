@@ -1,0 +1,14 @@
+//! The low level (eq. 5) and the [`Controller`] that ties the stack together: model terms, the
+//! planner, the two-level HQP of tasks, integration of q̇* into q*, and the joint impedance law
+//! with torque saturation and rate limiting.
+
+mod controller;
+mod impedance;
+mod scenario;
+
+pub use controller::{Controller, ControllerState, Diagnostics, StepOutput, Targets};
+pub use impedance::{ImpedanceGains, TorqueLimiter};
+pub use scenario::{
+    CartesianLimits, ClikSettings, GainPreset, PayloadSpec, PreconfigurationSettings, Scenario,
+    ScheduledImpact, TorqueSettings,
+};

@@ -1,0 +1,362 @@
+//! A scenario: everything a [`super::Controller`] is built from, as JSON (serde). Unknown fields
+//! are errors; every field has a documented default, so `{}` is a valid scenario.
+
+use super::ImpedanceGains;
+use crate::hqp::HqpSettings;
+use crate::impact::ImpactMaterial;
+use crate::plan::PlannerSettings;
+use crate::tasks::VelocityBoundSettings;
+use crate::Error;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The controller's whole configuration.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// Control period Δt [s]: q* integrates q̇* over it, the rate limiter uses it. Default 0.001 (1 kHz, the paper's).
+    pub control_period: f64,
+    /// URDF to load; `null` (default) is the bundled `models/panda.urdf`.
+    pub urdf: Option<PathBuf>,
+    /// Tool frame: its origin is the contact point and its Jacobian enters CLIK and w. Default `panda_hand_tcp`.
+    pub tool_frame: String,
+    /// Payload held by the tool frame (the paper's rotors: 0.75 kg, 1.5 kg). Default none.
+    pub payload: Option<PayloadSpec>,
+    /// Joint impedance gains of eq. 5. Default `precise`.
+    pub gains: GainPreset,
+    /// CLIK task (level 1, eq. 4).
+    pub clik: ClikSettings,
+    /// Pre-impact reconfiguration (level 2, eq. 16–17).
+    pub preconfiguration: PreconfigurationSettings,
+    /// Weight of the joint-velocity damping task at level 2 (least-norm tie-break). Default 1e-6.
+    pub damping: f64,
+    /// Joint position/velocity limits as q̇ bounds.
+    pub bounds: VelocityBoundSettings,
+    /// Optional Cartesian velocity limits of the tool, as general rows at every level. Default
+    /// Franka's 1.7 m/s and 2.5 rad/s.
+    pub cartesian_limits: Option<CartesianLimits>,
+    /// Restitution and force⇄impulse map of the surface. Default wood (e = 0.22).
+    pub material: ImpactMaterial,
+    /// Impact-sequence timing and geometry.
+    pub planner: PlannerSettings,
+    /// HQP solver settings.
+    pub hqp: HqpSettings,
+    /// Torque saturation and rate limits.
+    pub torque: TorqueSettings,
+    /// If the measured q is farther than this from q* in any joint [rad], q* is reset to q (after
+    /// a collision or a stall) rather than pulling with a large spring. Default 0.3.
+    pub max_tracking_error: f64,
+    /// Impacts to request at given times (used by `preimpact simulate`/experiments; the FMU and
+    /// the bridge request impacts through their inputs instead). Default none.
+    pub schedule: Vec<ScheduledImpact>,
+}
+
+impl Default for Scenario {
+    fn default() -> Self {
+        Self {
+            control_period: 0.001,
+            urdf: None,
+            tool_frame: crate::sample_models::PANDA_TCP.to_owned(),
+            payload: None,
+            gains: GainPreset::Precise,
+            clik: ClikSettings::default(),
+            preconfiguration: PreconfigurationSettings::default(),
+            damping: 1e-6,
+            bounds: VelocityBoundSettings::default(),
+            cartesian_limits: Some(CartesianLimits::default()),
+            material: ImpactMaterial::wood(),
+            planner: PlannerSettings::default(),
+            hqp: HqpSettings::default(),
+            torque: TorqueSettings::default(),
+            max_tracking_error: 0.3,
+            schedule: Vec::new(),
+        }
+    }
+}
+
+/// A payload in the tool frame's axes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PayloadSpec {
+    /// Mass [kg].
+    pub mass: f64,
+    /// Centre of mass in the tool frame [m]. Default the origin.
+    #[serde(default)]
+    pub com: [f64; 3],
+    /// Inertia about the centre of mass, tool-frame axes [kg·m²]. Default zero (point mass).
+    #[serde(default)]
+    pub inertia: [[f64; 3]; 3],
+}
+
+/// Which impedance gains eq. 5 uses.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum GainPreset {
+    /// The paper's `K_p = 10 I`, `K_d = 2 I` ([`ImpedanceGains::paper`]).
+    Paper,
+    /// Franka's example gains, precise in simulation ([`ImpedanceGains::precise`]).
+    Precise,
+    /// Given per joint.
+    Custom(ImpedanceGains),
+}
+
+impl GainPreset {
+    /// The gains for a model of `n` joints.
+    pub fn gains(&self, n: usize) -> Result<ImpedanceGains, Error> {
+        let g = match self {
+            GainPreset::Paper => ImpedanceGains::paper(),
+            GainPreset::Precise => ImpedanceGains::precise(),
+            GainPreset::Custom(g) => g.clone(),
+        };
+        if g.stiffness.len() != n || g.damping.len() != n {
+            return Err(Error::InvalidProblem(format!(
+                "gains: {} stiffness and {} damping values for a {n}-joint model",
+                g.stiffness.len(),
+                g.damping.len()
+            )));
+        }
+        if g.stiffness
+            .iter()
+            .chain(&g.damping)
+            .any(|v| !(v.is_finite() && *v >= 0.0))
+        {
+            return Err(Error::InvalidProblem("gains must be finite and ≥ 0".into()));
+        }
+        Ok(g)
+    }
+}
+
+/// Level 1, eq. 4.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClikSettings {
+    /// Diagonal of K_p, linear x, y, z then angular [1/s]. Default (20, 20, 20, 10, 10, 10).
+    pub gains: [f64; 6],
+}
+
+impl Default for ClikSettings {
+    fn default() -> Self {
+        Self {
+            gains: [20.0, 20.0, 20.0, 10.0, 10.0, 10.0],
+        }
+    }
+}
+
+/// Level 2: `β · eq. 16 + α · eq. 17`, with β switched on and off by a smooth ramp.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PreconfigurationSettings {
+    /// Weight α of the mid-range task (eq. 17). Default 1 (the paper's).
+    pub alpha: f64,
+    /// Weight β of the impact-measure task (eq. 16) when active. Default 0.7 (the paper's).
+    pub beta: f64,
+    /// Time over which β ramps between 0 and its value (smoothstep, no torque jump) [s]. Default 1.
+    pub ramp_time: f64,
+    /// Whether the pre-configuration is active from the start (the FMU/bridge input overrides
+    /// it). Default false.
+    pub active: bool,
+    /// Time at which it switches on, if any (the paper's t_m). Default none.
+    pub activate_at: Option<f64>,
+    /// The Δt of eq. 14–17: how far ahead the linearised w and q are evaluated [s]. The paper's
+    /// literal choice is the control period, which makes both tasks ask for q̇ of order
+    /// 1/Δt so that level 2 always saturates the velocity bounds (bang-bang null-space motion);
+    /// the default 1 s asks for about one mid-range-error per second instead.
+    pub horizon: f64,
+    /// Divide w and ∇w by w at the first step, so that β weighs a dimensionless measure (w of
+    /// the Panda is ~1e-4 in SI units, which would make β = 0.7 negligible next to α = 1).
+    /// Default true.
+    pub normalize_measure: bool,
+}
+
+impl Default for PreconfigurationSettings {
+    fn default() -> Self {
+        Self {
+            alpha: 1.0,
+            beta: 0.7,
+            ramp_time: 1.0,
+            active: false,
+            activate_at: None,
+            horizon: 1.0,
+            normalize_measure: true,
+        }
+    }
+}
+
+/// Tool velocity limits, enforced per world axis as `−v ≤ J q̇ ≤ v`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CartesianLimits {
+    /// Linear [m/s]. Default 1.7 (Franka).
+    pub linear: f64,
+    /// Angular [rad/s]. Default 2.5 (Franka).
+    pub angular: f64,
+}
+
+impl Default for CartesianLimits {
+    fn default() -> Self {
+        Self {
+            linear: 1.7,
+            angular: 2.5,
+        }
+    }
+}
+
+/// Torque output limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TorqueSettings {
+    /// Rate limit [N·m/s]. Default 1000 (Panda).
+    pub rate_limit: f64,
+    /// Saturation per joint [N·m]; default the URDF effort limits.
+    pub max: Option<Vec<f64>>,
+}
+
+impl Default for TorqueSettings {
+    fn default() -> Self {
+        Self {
+            rate_limit: 1000.0,
+            max: None,
+        }
+    }
+}
+
+/// An impact requested at a given time.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScheduledImpact {
+    /// Request time [s].
+    pub t: f64,
+    /// Impact point [m].
+    pub position: [f64; 3],
+    /// Outward surface normal. Default +z.
+    #[serde(default = "up")]
+    pub normal: [f64; 3],
+    /// Desired peak force [N].
+    pub force: f64,
+    /// Number of impacts. Default 1.
+    #[serde(default = "one")]
+    pub repetitions: u32,
+}
+
+fn up() -> [f64; 3] {
+    [0.0, 0.0, 1.0]
+}
+
+fn one() -> u32 {
+    1
+}
+
+impl Scenario {
+    /// Parses JSON text; errors say which field is wrong.
+    pub fn from_json(text: &str) -> Result<Scenario, Error> {
+        let s: Scenario = serde_json::from_str(text)
+            .map_err(|e| Error::InvalidProblem(format!("scenario: {e}")))?;
+        s.validate()?;
+        Ok(s)
+    }
+
+    /// Reads a JSON file; a relative `urdf` path is taken relative to the file's folder.
+    pub fn from_file(path: &Path) -> Result<Scenario, Error> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::InvalidProblem(format!("scenario '{}': {e}", path.display())))?;
+        let mut s = Self::from_json(&text).map_err(|e| match e {
+            Error::InvalidProblem(m) => Error::InvalidProblem(format!("{}: {m}", path.display())),
+            other => other,
+        })?;
+        if let (Some(u), Some(dir)) = (&s.urdf, path.parent()) {
+            if u.is_relative() {
+                s.urdf = Some(dir.join(u));
+            }
+        }
+        Ok(s)
+    }
+
+    /// Checks the domain of every number.
+    pub fn validate(&self) -> Result<(), Error> {
+        let bad = |what: &str, v: f64| {
+            Error::InvalidProblem(format!("{what} must be finite and > 0, got {v}"))
+        };
+        let positive = [
+            ("control_period", self.control_period),
+            (
+                "preconfiguration.ramp_time",
+                self.preconfiguration.ramp_time,
+            ),
+            ("preconfiguration.horizon", self.preconfiguration.horizon),
+            ("bounds.velocity_scale", self.bounds.velocity_scale),
+            ("bounds.position_horizon", self.bounds.position_horizon),
+            ("torque.rate_limit", self.torque.rate_limit),
+            ("max_tracking_error", self.max_tracking_error),
+        ];
+        for (what, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(what, v));
+            }
+        }
+        let nonneg = [
+            ("preconfiguration.alpha", self.preconfiguration.alpha),
+            ("preconfiguration.beta", self.preconfiguration.beta),
+            ("damping", self.damping),
+            ("bounds.position_margin", self.bounds.position_margin),
+        ];
+        for (what, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::InvalidProblem(format!(
+                    "{what} must be finite and ≥ 0, got {v}"
+                )));
+            }
+        }
+        if self.bounds.velocity_scale > 1.0 {
+            return Err(Error::InvalidProblem(
+                "bounds.velocity_scale must be ≤ 1".into(),
+            ));
+        }
+        if self
+            .clik
+            .gains
+            .iter()
+            .any(|g| !(g.is_finite() && *g >= 0.0))
+        {
+            return Err(Error::InvalidProblem(
+                "clik.gains must be finite and ≥ 0".into(),
+            ));
+        }
+        if let Some(c) = &self.cartesian_limits {
+            if !(c.linear > 0.0 && c.angular > 0.0 && c.linear.is_finite() && c.angular.is_finite())
+            {
+                return Err(Error::InvalidProblem(
+                    "cartesian_limits must be finite and > 0".into(),
+                ));
+            }
+        }
+        if let Some(p) = &self.payload {
+            let finite = p
+                .com
+                .iter()
+                .chain(p.inertia.iter().flatten())
+                .all(|v| v.is_finite());
+            if !(p.mass.is_finite() && p.mass >= 0.0 && finite) {
+                return Err(Error::InvalidProblem(
+                    "payload: mass ≥ 0 and finite com/inertia required".into(),
+                ));
+            }
+        }
+        for (i, s) in self.schedule.iter().enumerate() {
+            let finite = s.position.iter().chain(&s.normal).all(|v| v.is_finite());
+            if !(finite && s.t.is_finite() && s.force.is_finite() && s.force >= 0.0) {
+                return Err(Error::InvalidProblem(format!(
+                    "schedule[{i}]: finite values and force ≥ 0 required"
+                )));
+            }
+            if s.normal.iter().map(|v| v * v).sum::<f64>() < 1e-12 {
+                return Err(Error::InvalidProblem(format!(
+                    "schedule[{i}].normal must be non-zero"
+                )));
+            }
+        }
+        self.material.validate()?;
+        self.planner.validate()?;
+        self.hqp.validate()?;
+        Ok(())
+    }
+}

@@ -1,0 +1,620 @@
+//! The fast path: the null-space cascade with a dense primal active-set method per level,
+//! preallocated for one problem structure and allocation-free per solve.
+
+use super::active_set::{frobenius, ActiveSet, HtFactor, QpOutcome, QpView, Tolerances};
+use super::linalg::{apply_q, apply_qt, dot, matmul, matvec, matvec_t, norm, qr, solve_upper_t};
+use super::nullspace::NullSpace;
+use super::problem::{Constraints, HqpProblem};
+use super::settings::HqpSettings;
+use super::solution::{Carried, HqpSolution, LevelStatus};
+use crate::{check, Error};
+use nalgebra::{DMatrix, DVector};
+
+/// Dense strict-HQP solver (eq. 1) by the null-space cascade; see the [module docs](super).
+///
+/// Per solve:
+/// 1. **Equalities.** `E χ = f` (rows normalised) gives the particular solution of minimum norm
+///    and `Z = null(E)` by pivoted QR of `Eᵀ`.
+/// 2. **Feasible start.** With only box bounds, clamping that point into the box is feasible.
+///    Otherwise, unless the clamped point already satisfies every row, a phase 1 minimises the
+///    violation `Σ dist(rowᵢ)²` over the box with the same active-set method (variables χ and
+///    one slack per general row). If the least violation exceeds `feasibility_tolerance`, the
+///    constraints are inconsistent: `f` and the violated general bounds are relaxed to their
+///    least-violation values (the violation vector of that problem is unique, so the relaxation
+///    is well defined), every level is solved on the relaxation and reports `Infeasible`.
+/// 3. **Levels.** Level k is the small QP `min ½‖A_k(χ₀ + Z z) − b_k‖² + ℓ_kᵀ Z z` over the box
+///    and general rows mapped through `χ₀ + Z z`, solved from `z = 0` (the level above's optimum,
+///    hence feasible). Then `χ₀ ← χ₀ + Z z*` and Z loses the row space of `A_k Z` (the
+///    optimality equalities `A_k χ = A_k χ*_k` of eq. 1) and, if `Zᵀℓ_k` is not in the row space of
+///    `A_k Z`, the direction of its remainder `ℓ_⊥` (the equality `ℓ_⊥ᵀχ = ℓ_⊥ᵀχ*_k`). Both come
+///    from one pivoted QR of `(A_k Z)ᵀ`. A level that ends without an optimum (iteration limit,
+///    numerical failure, unbounded) still freezes its task value at the returned point, so the
+///    levels below cannot worsen it.
+#[derive(Clone, Debug)]
+pub struct DenseHqp {
+    settings: HqpSettings,
+    n: usize,
+    level_rows: Vec<usize>,
+    mc: usize,
+    me: usize,
+    mh_max: usize,
+    nr_max: usize,
+    solution: HqpSolution,
+    carried: Carried,
+    /// Normalised general rows (mc × n), their norms and the effective normalised bounds.
+    cbar: Vec<f64>,
+    cnorm: Vec<f64>,
+    clo: Vec<f64>,
+    chi_up: Vec<f64>,
+    /// Normalised equality rows (me × n), norms, effective normalised right-hand side.
+    ebar: Vec<f64>,
+    enorm: Vec<f64>,
+    fbar: Vec<f64>,
+    chi0: Vec<f64>,
+    chi_prev: Vec<f64>,
+    ns: NullSpace,
+    /// Level / phase-1 QP: H (mh_max × nv_max), g, c, G (nr_max × nv_max), bounds, z.
+    hbuf: Vec<f64>,
+    gbuf: Vec<f64>,
+    cbuf: Vec<f64>,
+    rows: Vec<f64>,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    zvec: Vec<f64>,
+    /// Pivoted QR of `(A_k Z)ᵀ` or `Eᵀ` (n × ·, leading dimension n).
+    ht: Vec<f64>,
+    tau_h: Vec<f64>,
+    perm_h: Vec<usize>,
+    tmp_n: Vec<f64>,
+    tmp_m: Vec<f64>,
+    active: ActiveSet,
+}
+
+impl DenseHqp {
+    /// Preallocates every buffer for the structure of `problem` (its sizes; its values are not
+    /// read).
+    pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
+        settings.validate()?;
+        problem.validate_sizes()?;
+        let (level_rows, mc, me) = problem.structure();
+        let n = problem.n;
+        let phase1 = mc > 0 || me > 0;
+        let nv_max = if phase1 { n + mc } else { n };
+        let mh_max = level_rows
+            .iter()
+            .copied()
+            .chain([if phase1 { me + mc } else { 0 }, 1])
+            .max()
+            .unwrap_or(1);
+        let nr_max = n + 2 * mc;
+        let k = level_rows.len();
+        Ok(Self {
+            settings,
+            n,
+            mc,
+            me,
+            mh_max,
+            nr_max,
+            solution: HqpSolution::new(n, k),
+            carried: Carried::new(problem),
+            level_rows,
+            cbar: vec![0.0; mc * n],
+            cnorm: vec![0.0; mc],
+            clo: vec![0.0; mc],
+            chi_up: vec![0.0; mc],
+            ebar: vec![0.0; me * n],
+            enorm: vec![0.0; me],
+            fbar: vec![0.0; me],
+            chi0: vec![0.0; n],
+            chi_prev: vec![0.0; n],
+            ns: NullSpace::new(n),
+            hbuf: vec![0.0; mh_max * nv_max],
+            gbuf: vec![0.0; mh_max],
+            cbuf: vec![0.0; nv_max],
+            rows: vec![0.0; nr_max * nv_max],
+            lo: vec![0.0; nr_max],
+            hi: vec![0.0; nr_max],
+            zvec: vec![0.0; nv_max],
+            ht: vec![0.0; n * mh_max.max(me)],
+            tau_h: vec![0.0; n.max(me)],
+            perm_h: vec![0; mh_max.max(me).max(n)],
+            tmp_n: vec![0.0; n.max(mh_max)],
+            tmp_m: vec![0.0; mh_max.max(me).max(mc).max(n)],
+            active: ActiveSet::new(nv_max, mh_max, nr_max),
+        })
+    }
+
+    /// The settings it was built with.
+    pub fn settings(&self) -> &HqpSettings {
+        &self.settings
+    }
+
+    /// Solves every level of `problem`, which must have the structure given to
+    /// [`DenseHqp::new`]. Bad input (sizes, non-finite data, crossed bounds) is an `Err`; every
+    /// numerical outcome is in the solution's statuses, with a finite χ. Allocation-free.
+    pub fn solve(&mut self, problem: &HqpProblem) -> Result<&HqpSolution, Error> {
+        self.check_structure(problem)?;
+        problem.validate()?;
+        self.normalise(problem);
+        self.solution.iterations.fill(0);
+        self.carried.relaxed = false;
+        self.carried.has_perp.fill(false);
+        let (phase1, iters) = self.initial_point(problem);
+        self.solution.iterations[0] = iters;
+        for k in 0..self.level_rows.len() {
+            let status = self.level(problem, k);
+            self.solution.status[k] = match (k, phase1, status) {
+                (0, Some(s), LevelStatus::Optimal) => s,
+                (_, _, LevelStatus::Optimal) if self.carried.relaxed => LevelStatus::Infeasible,
+                (_, _, s) => s,
+            };
+        }
+        if self.carried.relaxed {
+            self.export_relaxation();
+        }
+        self.solution.chi.as_mut_slice().copy_from_slice(&self.chi0);
+        for (k, level) in problem.levels.iter().enumerate() {
+            let m = level.a.nrows();
+            matvec(
+                level.a.as_slice(),
+                m,
+                m,
+                self.n,
+                &self.chi0,
+                &mut self.tmp_m,
+            );
+            let mut obj = 0.0;
+            for (ax, b) in self.tmp_m[..m].iter().zip(level.b.iter()) {
+                obj += 0.5 * (ax - b) * (ax - b);
+            }
+            self.solution.objective[k] = obj + dot(level.linear.as_slice(), &self.chi0);
+        }
+        Ok(&self.solution)
+    }
+
+    /// The last solution.
+    pub fn solution(&self) -> &HqpSolution {
+        &self.solution
+    }
+
+    /// χ*_k, the point level k handed to the levels below (eq. 1's `χ*_k`), from the last solve.
+    pub fn level_solution(&self, level: usize) -> Option<&[f64]> {
+        (level < self.level_rows.len()).then(|| {
+            let n = self.n;
+            &self.carried.chi_star.as_slice()[level * n..(level + 1) * n]
+        })
+    }
+
+    /// The row `ℓ_⊥ᵀ` (χ-space) if level `level` carried `ℓ_⊥ᵀχ = ℓ_⊥ᵀχ*_k` because its linear term
+    /// is not in the row space of its `A` within the levels above; `None` otherwise.
+    pub fn linear_equality(&self, level: usize) -> Option<&[f64]> {
+        (level < self.level_rows.len() && self.carried.has_perp[level]).then(|| {
+            let n = self.n;
+            &self.carried.perp.as_slice()[level * n..(level + 1) * n]
+        })
+    }
+
+    /// The equalities (rows, right-hand sides) in χ-space that level `level` was solved under in
+    /// the last solve: `E χ = f`, then `A_j χ = A_j χ*_j` (and any `ℓ_⊥ᵀχ = ℓ_⊥ᵀχ*_j`) for every
+    /// level j above. With [`DenseHqp::effective_constraints`] they define each level of eq. 1
+    /// completely, so that the cascade can be re-solved independently. Allocates.
+    pub fn carried_equalities(
+        &self,
+        problem: &HqpProblem,
+        level: usize,
+    ) -> (DMatrix<f64>, DVector<f64>) {
+        self.carried.equalities(problem, level)
+    }
+
+    /// The constraints the last solve's levels were solved under: `problem.constraints`, or their
+    /// least-violation relaxation if the constraints were inconsistent. Allocates.
+    pub fn effective_constraints(&self, problem: &HqpProblem) -> Constraints {
+        self.carried.effective(problem)
+    }
+
+    /// Whether the last solve relaxed inconsistent constraints.
+    pub fn relaxed(&self) -> bool {
+        self.carried.relaxed
+    }
+
+    /// Dimension of the null space left after the last level: 0 means χ was fully determined by
+    /// the equalities of eq. 1 (then any solver of eq. 1 returns the same χ).
+    pub fn free_dimension(&self) -> usize {
+        self.ns.r
+    }
+
+    fn check_structure(&self, problem: &HqpProblem) -> Result<(), Error> {
+        check::size("HQP variables", problem.n, self.n)?;
+        check::size("HQP levels", problem.levels.len(), self.level_rows.len())?;
+        for (l, &m) in problem.levels.iter().zip(&self.level_rows) {
+            check::size("HQP level rows", l.a.nrows(), m)?;
+        }
+        check::size("HQP general rows", problem.constraints.c.nrows(), self.mc)?;
+        check::size("HQP equality rows", problem.constraints.e.nrows(), self.me)?;
+        Ok(())
+    }
+
+    fn tolerances(&self) -> Tolerances {
+        Tolerances {
+            rank: self.settings.rank_tolerance,
+            optimality: self.settings.optimality_tolerance,
+            max_iterations: self.settings.max_iterations,
+        }
+    }
+
+    /// Rows of C and E scaled to unit norm (zero rows stay zero), so that every violation and
+    /// tolerance is a distance in χ-space.
+    fn normalise(&mut self, problem: &HqpProblem) {
+        let (n, mc, me) = (self.n, self.mc, self.me);
+        let c = &problem.constraints;
+        normalise_rows(c.c.as_slice(), mc, n, &mut self.cbar, &mut self.cnorm);
+        for j in 0..mc {
+            let s = if self.cnorm[j] > 0.0 {
+                1.0 / self.cnorm[j]
+            } else {
+                1.0
+            };
+            self.clo[j] = c.c_lower[j] * s;
+            self.chi_up[j] = c.c_upper[j] * s;
+        }
+        normalise_rows(c.e.as_slice(), me, n, &mut self.ebar, &mut self.enorm);
+        for i in 0..me {
+            let s = if self.enorm[i] > 0.0 {
+                1.0 / self.enorm[i]
+            } else {
+                1.0
+            };
+            self.fbar[i] = c.f[i] * s;
+        }
+    }
+
+    /// Largest violation of the (normalised) equality and general rows at χ.
+    fn max_violation(&mut self, chi: &[f64]) -> f64 {
+        let (n, mc, me) = (self.n, self.mc, self.me);
+        let mut v: f64 = 0.0;
+        matvec(&self.ebar, me, me, n, chi, &mut self.tmp_m);
+        for i in 0..me {
+            v = v.max((self.tmp_m[i] - self.fbar[i]).abs());
+        }
+        matvec(&self.cbar, mc, mc, n, chi, &mut self.tmp_m);
+        for j in 0..mc {
+            let s = self.tmp_m[j];
+            v = v.max(self.clo[j] - s).max(s - self.chi_up[j]);
+        }
+        v
+    }
+
+    /// Steps 1–2: χ₀ and Z for the equalities, then a feasible χ₀ (or the least-violation point
+    /// and the relaxation). Returns a phase-1 failure status, if any, and its iterations.
+    fn initial_point(&mut self, problem: &HqpProblem) -> (Option<LevelStatus>, usize) {
+        let (n, mc, me) = (self.n, self.mc, self.me);
+        let rank_tol = self.settings.rank_tolerance;
+        self.ns.reset();
+        self.chi0.fill(0.0);
+        if me > 0 {
+            // Eᵀ Π = Q R: χ_E = Q₁ R₁₁⁻ᵀ (Πᵀ f)₁, Z = Q₂.
+            for i in 0..me {
+                for j in 0..n {
+                    self.ht[j + i * n] = self.ebar[i + j * me];
+                }
+            }
+            let rank = qr(
+                &mut self.ht,
+                n,
+                n,
+                me,
+                &mut self.tau_h,
+                &mut self.perm_h,
+                rank_tol,
+                true,
+            );
+            let y = &mut self.chi0;
+            for k in 0..rank {
+                y[k] = self.fbar[self.perm_h[k]];
+            }
+            solve_upper_t(&self.ht, n, rank, y);
+            apply_q(&self.ht, n, n, &self.tau_h, rank, y);
+            self.ns.eliminate_qr(&self.ht, n, &self.tau_h, rank);
+        }
+        let c = &problem.constraints;
+        clamp_box(&mut self.chi0, c.lower.as_slice(), c.upper.as_slice());
+        if mc == 0 && me == 0 {
+            return (None, 0);
+        }
+        let chi = std::mem::take(&mut self.chi0);
+        let viol = self.max_violation(&chi);
+        self.chi0 = chi;
+        if viol <= self.settings.feasibility_tolerance {
+            return (None, 0);
+        }
+        let (outcome, iters) = self.least_violation(problem);
+        let chi = std::mem::take(&mut self.chi0);
+        let viol = self.max_violation(&chi);
+        self.chi0 = chi;
+        if viol > self.settings.feasibility_tolerance {
+            self.relax();
+        }
+        let status = match outcome {
+            QpOutcome::Optimal | QpOutcome::Unbounded => None,
+            QpOutcome::IterationLimit => Some(LevelStatus::IterationLimit),
+            QpOutcome::NumericalError => Some(LevelStatus::NumericalError),
+        };
+        (status, iters)
+    }
+
+    /// Phase 1: `min ½‖Ē χ − f̄‖² + ½‖t‖²` over χ in the box and `t`, with
+    /// `c̄_j χ − t_j ≤ hi_j` and `c̄_j χ + t_j ≥ lo_j`, started from the clamped χ₀ (at the optimum
+    /// `t_j` is row j's violation). Writes the χ part into χ₀.
+    fn least_violation(&mut self, problem: &HqpProblem) -> (QpOutcome, usize) {
+        let (n, mc, me) = (self.n, self.mc, self.me);
+        let (ldh, ldr) = (self.mh_max, self.nr_max);
+        let nv = n + mc;
+        let mh = me + mc;
+        let nr = n + 2 * mc;
+        let c = &problem.constraints;
+        self.hbuf.fill(0.0);
+        for j in 0..n {
+            for i in 0..me {
+                self.hbuf[i + j * ldh] = self.ebar[i + j * me];
+            }
+        }
+        for j in 0..mc {
+            self.hbuf[me + j + (n + j) * ldh] = 1.0;
+        }
+        self.gbuf[..me].copy_from_slice(&self.fbar);
+        self.gbuf[me..mh].fill(0.0);
+        self.cbuf[..nv].fill(0.0);
+        self.rows.fill(0.0);
+        for i in 0..n {
+            self.rows[i + i * ldr] = 1.0;
+            self.lo[i] = c.lower[i];
+            self.hi[i] = c.upper[i];
+        }
+        matvec(&self.cbar, mc, mc, n, &self.chi0, &mut self.tmp_m);
+        for j in 0..mc {
+            let (up, dn) = (n + 2 * j, n + 2 * j + 1);
+            for col in 0..n {
+                let v = self.cbar[j + col * mc];
+                self.rows[up + col * ldr] = v;
+                self.rows[dn + col * ldr] = v;
+            }
+            self.rows[up + (n + j) * ldr] = -1.0;
+            self.rows[dn + (n + j) * ldr] = 1.0;
+            self.lo[up] = f64::NEG_INFINITY;
+            self.hi[up] = self.chi_up[j];
+            self.lo[dn] = self.clo[j];
+            self.hi[dn] = f64::INFINITY;
+            let s = self.tmp_m[j];
+            self.zvec[n + j] = 0.0_f64.max(s - self.chi_up[j]).max(self.clo[j] - s);
+        }
+        self.zvec[..n].copy_from_slice(&self.chi0);
+        let qp = QpView {
+            nv,
+            mh,
+            h: &self.hbuf,
+            ldh,
+            g: &self.gbuf,
+            c: &self.cbuf,
+            nr,
+            rows: &self.rows,
+            ldr,
+            lo: &self.lo,
+            hi: &self.hi,
+            ht: None,
+        };
+        let tol = self.tolerances();
+        let out = self.active.solve(&qp, &mut self.zvec, &tol);
+        self.chi0.copy_from_slice(&self.zvec[..n]);
+        clamp_box(&mut self.chi0, c.lower.as_slice(), c.upper.as_slice());
+        out
+    }
+
+    /// Relaxes `f̄` and the violated general bounds to their values at χ₀ (the least-violation
+    /// point), so that χ₀ satisfies the relaxed constraints exactly.
+    fn relax(&mut self) {
+        let (n, mc, me) = (self.n, self.mc, self.me);
+        self.carried.relaxed = true;
+        matvec(&self.ebar, me, me, n, &self.chi0, &mut self.tmp_m);
+        self.fbar.copy_from_slice(&self.tmp_m[..me]);
+        matvec(&self.cbar, mc, mc, n, &self.chi0, &mut self.tmp_m);
+        for j in 0..mc {
+            let s = self.tmp_m[j];
+            self.clo[j] = self.clo[j].min(s);
+            self.chi_up[j] = self.chi_up[j].max(s);
+        }
+    }
+
+    /// The relaxed bounds in the problem's units, for [`DenseHqp::effective_constraints`].
+    fn export_relaxation(&mut self) {
+        for i in 0..self.me {
+            let s = if self.enorm[i] > 0.0 {
+                self.enorm[i]
+            } else {
+                1.0
+            };
+            self.carried.f[i] = self.fbar[i] * s;
+        }
+        for j in 0..self.mc {
+            let s = if self.cnorm[j] > 0.0 {
+                self.cnorm[j]
+            } else {
+                1.0
+            };
+            self.carried.c_lower[j] = self.clo[j] * s;
+            self.carried.c_upper[j] = self.chi_up[j] * s;
+        }
+    }
+
+    /// Step 3 for level k: solve its reduced QP from χ₀, move χ₀ to its optimum and carry the
+    /// optimality equalities down by shrinking Z.
+    fn level(&mut self, problem: &HqpProblem, k: usize) -> LevelStatus {
+        let (n, mc) = (self.n, self.mc);
+        let (ldh, ldr) = (self.mh_max, self.nr_max);
+        let level = &problem.levels[k];
+        let m = level.a.nrows();
+        let r = self.ns.r;
+        let c = &problem.constraints;
+        self.chi_prev.copy_from_slice(&self.chi0);
+        let status = 'solve: {
+            if r == 0 {
+                break 'solve LevelStatus::Optimal;
+            }
+            // H = A Z, g = b − A χ₀, c = Zᵀ ℓ.
+            matmul(
+                level.a.as_slice(),
+                m,
+                &self.ns.z,
+                n,
+                &mut self.hbuf,
+                ldh,
+                m,
+                n,
+                r,
+            );
+            matvec(level.a.as_slice(), m, m, n, &self.chi0, &mut self.gbuf);
+            for (g, b) in self.gbuf[..m].iter_mut().zip(level.b.iter()) {
+                *g = b - *g;
+            }
+            matvec_t(&self.ns.z, n, n, r, level.linear.as_slice(), &mut self.cbuf);
+            let h_norm = frobenius(&self.hbuf, ldh, m, r);
+            let gamma = h_norm * norm(&self.gbuf[..m]) + norm(&self.cbuf[..r]);
+            if !gamma.is_finite() {
+                break 'solve LevelStatus::NumericalError;
+            }
+            // (A Z)ᵀ Π = Q R: its rank is what level k fixes; Qᵀ c splits ℓ into row space + ℓ_⊥.
+            for i in 0..m {
+                for j in 0..r {
+                    self.ht[j + i * n] = self.hbuf[i + j * ldh];
+                }
+            }
+            let rank = qr(
+                &mut self.ht,
+                n,
+                r,
+                m,
+                &mut self.tau_h,
+                &mut self.perm_h,
+                self.settings.rank_tolerance * h_norm,
+                true,
+            );
+            self.tmp_n[..r].copy_from_slice(&self.cbuf[..r]);
+            apply_qt(&self.ht, n, r, &self.tau_h, rank, &mut self.tmp_n);
+            let perp_norm = norm(&self.tmp_n[rank..r]);
+            let has_perp = perp_norm > 0.0 && perp_norm > self.settings.rank_tolerance * gamma;
+            if rank == 0 && !has_perp {
+                break 'solve LevelStatus::Optimal;
+            }
+            // G = [Z; C̄ Z] with bounds relative to χ₀.
+            for col in 0..r {
+                for i in 0..n {
+                    self.rows[i + col * ldr] = self.ns.z[i + col * n];
+                }
+            }
+            for i in 0..n {
+                self.lo[i] = c.lower[i] - self.chi0[i];
+                self.hi[i] = c.upper[i] - self.chi0[i];
+            }
+            if mc > 0 {
+                matmul(
+                    &self.cbar,
+                    mc,
+                    &self.ns.z,
+                    n,
+                    &mut self.rows[n..],
+                    ldr,
+                    mc,
+                    n,
+                    r,
+                );
+                matvec(&self.cbar, mc, mc, n, &self.chi0, &mut self.tmp_m);
+                for j in 0..mc {
+                    self.lo[n + j] = self.clo[j] - self.tmp_m[j];
+                    self.hi[n + j] = self.chi_up[j] - self.tmp_m[j];
+                }
+            }
+            self.zvec[..r].fill(0.0);
+            let qp = QpView {
+                nv: r,
+                mh: m,
+                h: &self.hbuf,
+                ldh,
+                g: &self.gbuf,
+                c: &self.cbuf,
+                nr: n + mc,
+                rows: &self.rows,
+                ldr,
+                lo: &self.lo,
+                hi: &self.hi,
+                ht: Some(HtFactor {
+                    qr: &self.ht,
+                    ld: n,
+                    tau: &self.tau_h,
+                    perm: &self.perm_h,
+                    rank,
+                }),
+            };
+            let tol = self.tolerances();
+            let (outcome, iters) = self.active.solve(&qp, &mut self.zvec, &tol);
+            self.solution.iterations[k] += iters;
+            // χ₀ ← χ₀ + Z z*, clamped against round-off into the box (never relaxed).
+            let mut moved = std::mem::take(&mut self.tmp_m);
+            matvec(&self.ns.z, n, n, r, &self.zvec, &mut moved);
+            for (x, d) in self.chi0.iter_mut().zip(&moved) {
+                *x += d;
+            }
+            self.tmp_m = moved;
+            clamp_box(&mut self.chi0, c.lower.as_slice(), c.upper.as_slice());
+            let status = if self.chi0.iter().all(|x| x.is_finite()) {
+                match outcome {
+                    QpOutcome::Optimal => LevelStatus::Optimal,
+                    QpOutcome::Unbounded => LevelStatus::Infeasible,
+                    QpOutcome::IterationLimit => LevelStatus::IterationLimit,
+                    QpOutcome::NumericalError => LevelStatus::NumericalError,
+                }
+            } else {
+                self.chi0.copy_from_slice(&self.chi_prev);
+                LevelStatus::NumericalError
+            };
+            // Carry eq. 1's optimality equalities: Z ← Z Q₂, then the ℓ_⊥ direction.
+            if has_perp {
+                let v = &mut self.zvec;
+                v[..r].fill(0.0);
+                v[rank..r].copy_from_slice(&self.tmp_n[rank..r]);
+                apply_q(&self.ht, n, r, &self.tau_h, rank, v);
+                let perp = &mut self.carried.perp.as_mut_slice()[k * n..(k + 1) * n];
+                matvec(&self.ns.z, n, n, r, v, perp);
+                let s = 1.0 / norm(perp);
+                for p in perp.iter_mut() {
+                    *p *= s;
+                }
+            }
+            self.ns.eliminate_qr(&self.ht, n, &self.tau_h, rank);
+            if has_perp {
+                self.ns.eliminate_vector(&self.tmp_n[rank..r]);
+            }
+            self.carried.has_perp[k] = has_perp;
+            status
+        };
+        self.carried.chi_star.as_mut_slice()[k * n..(k + 1) * n].copy_from_slice(&self.chi0);
+        status
+    }
+}
+
+/// Row-normalised copy of the m × n column-major `a` into `out`, with the norms in `norms`.
+fn normalise_rows(a: &[f64], m: usize, n: usize, out: &mut [f64], norms: &mut [f64]) {
+    for i in 0..m {
+        let n2: f64 = (0..n).map(|j| a[i + j * m] * a[i + j * m]).sum();
+        norms[i] = n2.sqrt();
+        let s = if n2 > 0.0 { 1.0 / norms[i] } else { 0.0 };
+        for j in 0..n {
+            out[i + j * m] = a[i + j * m] * s;
+        }
+    }
+}
+
+/// `x ← clamp(x, lower, upper)` (bounds validated: lower ≤ upper, no NaN).
+fn clamp_box(x: &mut [f64], lower: &[f64], upper: &[f64]) {
+    for ((x, &l), &u) in x.iter_mut().zip(lower).zip(upper) {
+        *x = x.max(l).min(u);
+    }
+}

@@ -11,29 +11,9 @@ use preimpact::impact::{
 };
 use preimpact::{sample_models, Data};
 use std::hint::black_box;
-use std::time::Instant;
+use support::percentiles;
 
-fn percentiles(name: &str, batch: usize, samples: usize, mut op: impl FnMut(usize)) -> f64 {
-    for k in 0..500 {
-        op(k);
-    }
-    let mut times = Vec::with_capacity(samples);
-    for s in 0..samples {
-        let t0 = Instant::now();
-        for k in 0..batch {
-            op(s * batch + k);
-        }
-        times.push(t0.elapsed().as_secs_f64() * 1e6 / batch as f64);
-    }
-    times.sort_by(f64::total_cmp);
-    let p = |x: f64| times[((times.len() - 1) as f64 * x) as usize];
-    println!(
-        "{name:<34} p50 {:>8.3} µs   p99 {:>8.3} µs   (per call, batches of {batch})",
-        p(0.5),
-        p(0.99)
-    );
-    p(0.5)
-}
+mod support;
 
 fn main() {
     let model = sample_models::panda();
@@ -52,7 +32,7 @@ fn main() {
                 .collect()
         })
         .collect();
-    let analytic = percentiles("w + exact grad w", 16, 5000, |k| {
+    let (analytic, _) = percentiles("w + exact grad w", 16, 5000, |k| {
         impact_measure_at(&model, &mut data, &mut ws, black_box(&qs[k % 64]), tcp)
             .expect("valid q");
         black_box(&ws.grad);
@@ -63,10 +43,10 @@ fn main() {
         impact_measure_value(&model, &data, ws, tcp).expect("valid frame");
         ws.w
     };
-    let single = percentiles("w alone (FK + M + J + w)", 16, 5000, |k| {
+    let (single, _) = percentiles("w alone (FK + M + J + w)", 16, 5000, |k| {
         black_box(value_at(&qs[k % 64], &mut ws));
     });
-    let fd = percentiles("w + central-FD grad (1+14 evals)", 4, 5000, |k| {
+    let (fd, _) = percentiles("w + central-FD grad (1+14 evals)", 4, 5000, |k| {
         let q = &qs[k % 64];
         value_at(q, &mut ws);
         let mut qh = q.clone();

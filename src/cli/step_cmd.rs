@@ -47,17 +47,21 @@ pub fn run_step(a: StepArgs) -> Result<(), Box<dyn std::error::Error>> {
     let out = ctl.step(a.t, &q, &dq, &targets)?.clone();
     let problem = ctl.hqp_problem();
     let c = &problem.constraints;
-    let names: [&[(&str, usize)]; 2] = [
-        &[("clik", 6)],
-        &[("impact_measure", 1), ("joint_midrange", n), ("damping", n)],
+    // Each task's rows and the weight folded into them as √w (so A, b are what the QP sees).
+    let pc = &ctl.scenario().preconfiguration;
+    let l2 = [
+        ("impact_measure", 1, out.diagnostics.beta),
+        ("joint_midrange", n, pc.alpha),
+        ("damping", n, ctl.scenario().damping),
     ];
+    let names: [&[(&str, usize, f64)]; 2] = [&[("clik", 6, 1.0)], &l2];
     let mut levels = Vec::new();
     for (k, level) in problem.levels.iter().enumerate() {
         let mut row = 0;
         let tasks: Vec<_> = names[k.min(1)]
             .iter()
-            .map(|(name, rows)| {
-                let t = json!({"name": name, "rows": [row, row + rows]});
+            .map(|(name, rows, weight)| {
+                let t = json!({"name": name, "rows": [row, row + rows], "weight": weight});
                 row += rows;
                 t
             })
@@ -97,7 +101,7 @@ pub struct SimulateArgs {
     #[arg(long)]
     scenario: PathBuf,
     /// Simulated duration [s].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     duration: f64,
     /// Initial joint positions (default: a pose above the table) [rad].
     #[arg(long, allow_hyphen_values = true)]

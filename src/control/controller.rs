@@ -197,7 +197,7 @@ impl Controller {
             0
         };
         let problem = HqpProblem::new(n, &[6, 1 + 2 * n], general, 0)?;
-        let hqp = DenseHqp::new(&problem, scenario.hqp.clone())?;
+        let hqp = DenseHqp::new(&problem, scenario.hqp)?;
         let state = ControllerState {
             initialized: false,
             t: 0.0,
@@ -361,8 +361,8 @@ impl Controller {
         frame_jacobian(&self.model, &self.data, self.tool, &mut self.jac)?;
         let tool_pose = frame_placement(&self.model, &self.data, self.tool);
         let mut tool_twist = Vector6::zeros();
-        for c in 0..n {
-            tool_twist += self.jac.column(c) * dq[c];
+        for (c, v) in dq.iter().enumerate() {
+            tool_twist += self.jac.column(c) * *v;
         }
         if !st.initialized {
             st.initialized = true;

@@ -142,8 +142,8 @@ impl RigidSim {
         let h = duration / steps as f64;
         for _ in 0..steps {
             nonlinear_effects(&self.model, &mut self.data, &self.q, &self.dq)?;
-            for i in 0..n {
-                self.acc[i] = tau[i] - self.data.nle[i];
+            for (a, (t, b)) in self.acc.iter_mut().zip(tau.iter().zip(self.data.nle.iter())) {
+                *a = t - b;
             }
             if let Some(f) = &self.friction {
                 f.torque_into(&self.dq, &mut self.tau_f)?;

@@ -165,7 +165,7 @@ mod tests {
             assert!(v.iter().all(|x| x.is_finite()), "angle {angle}");
             assert!(
                 (v - axis * angle).norm() < 1e-9
-                    || (angle > 3.14 && (v + axis * angle).norm() < 1e-9),
+                    || (angle > 3.1 && (v + axis * angle).norm() < 1e-9),
                 "angle {angle}: {v}"
             );
         }

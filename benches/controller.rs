@@ -34,11 +34,17 @@ fn main() {
     let mut q = READY;
     let mut t = 0.0;
     let (p50, _) = percentiles("controller step", 1, 200_000, |_| {
-        let out = ctl.step(t, black_box(&q), &[0.0; 7], &targets).expect("valid state");
+        let out = ctl
+            .step(t, black_box(&q), &[0.0; 7], &targets)
+            .expect("valid state");
         q.copy_from_slice(&out.diagnostics.q_star);
         t += 1e-3;
     });
-    println!("  (phase at the end: {:?}, impacts {:?})", ctl.output().diagnostics.phase, ctl.output().diagnostics.impacts);
+    println!(
+        "  (phase at the end: {:?}, impacts {:?})",
+        ctl.output().diagnostics.phase,
+        ctl.output().diagnostics.impacts
+    );
 
     // The parts.
     let model = sample_models::panda();

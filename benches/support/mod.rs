@@ -4,7 +4,12 @@ use std::time::Instant;
 
 /// Runs `op(k)` for a warm-up, then `samples` batches of `batch` calls; prints and returns the
 /// per-call p50 and p99 in microseconds.
-pub fn percentiles(name: &str, batch: usize, samples: usize, mut op: impl FnMut(usize)) -> (f64, f64) {
+pub fn percentiles(
+    name: &str,
+    batch: usize,
+    samples: usize,
+    mut op: impl FnMut(usize),
+) -> (f64, f64) {
     for k in 0..(samples * batch / 10).clamp(100, 5000) {
         op(k);
     }

@@ -163,9 +163,11 @@ mod tests {
         ] {
             let v = log3(&axis_angle(&axis, angle));
             assert!(v.iter().all(|x| x.is_finite()), "angle {angle}");
+            // Within 1e-9 of π the skew part (sin θ) is below the symmetric part's rounding: the
+            // axis is then good to ~1e-9 relative, and at exactly π ±axis are the same rotation.
+            let tol = if angle > 3.1 { 1e-8 } else { 1e-9 };
             assert!(
-                (v - axis * angle).norm() < 1e-9
-                    || (angle > 3.1 && (v + axis * angle).norm() < 1e-9),
+                (v - axis * angle).norm() < tol || (angle > 3.1 && (v + axis * angle).norm() < tol),
                 "angle {angle}: {v}"
             );
         }

@@ -178,6 +178,9 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut peak_tau = vec![0.0f64; n];
     let mut peak_force = 0.0f64;
     let mut track_sq = 0.0;
+    // Per impact: from the first contact force for 100 ms, the peak force and peak |τ_i|.
+    let mut impacts: Vec<serde_json::Value> = Vec::new();
+    let mut window: Option<(f64, f64, Vec<f64>, f64)> = None;
     for k in 0..steps {
         let t = k as f64 * dt;
         let out = ctl.step(t, &sim.q, &sim.dq, &targets)?;
@@ -198,7 +201,23 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             d.tool_position[2],
         );
         sim.advance(&tau, dt)?;
-        peak_force = peak_force.max(sim.contact_force);
+        let force = sim.take_peak_force();
+        peak_force = peak_force.max(force);
+        if window.is_none() && force > 0.0 {
+            window = Some((t, 0.0, vec![0.0; n], beta));
+        }
+        if let Some((t0, f, tp, b)) = window.as_mut() {
+            *f = f.max(force);
+            for i in 0..n {
+                tp[i] = tp[i].max(tau[i].abs());
+            }
+            if t - *t0 >= 0.1 {
+                impacts.push(
+                    json!({"t": *t0, "peak_force": *f, "peak_abs_tau": tp.clone(), "beta": *b}),
+                );
+                window = None;
+            }
+        }
         if let Some(f) = csv.as_mut() {
             let mut row = vec![format!("{t:.4}")];
             row.extend(sim.q.iter().map(|v| format!("{v:.6}")));
@@ -218,7 +237,41 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         "peak_contact_force": peak_force,
         "tracking_rms": (track_sq / steps.max(1) as f64).sqrt(),
         "resyncs": ctl.state().resyncs,
+        "impacts": impacts,
     });
-    print_object(&summary, a.json)?;
+    if a.json {
+        print_object(&summary, true)?;
+        return Ok(());
+    }
+    println!("impacts (peaks over 100 ms from first contact; τ includes gravity):");
+    println!(
+        "{:>8} {:>6} {:>9} {}",
+        "t [s]",
+        "beta",
+        "F [N]",
+        (1..=n)
+            .map(|i| format!("{:>8}", format!("|τ{i}|")))
+            .collect::<String>()
+    );
+    for i in &impacts {
+        let taus: String = i["peak_abs_tau"]
+            .as_array()
+            .map(|v| {
+                v.iter()
+                    .map(|x| format!("{:>8.2}", x.as_f64().unwrap_or(f64::NAN)))
+                    .collect()
+            })
+            .unwrap_or_default();
+        println!(
+            "{:>8.2} {:>6.2} {:>9.2} {taus}",
+            i["t"].as_f64().unwrap_or(f64::NAN),
+            i["beta"].as_f64().unwrap_or(f64::NAN),
+            i["peak_force"].as_f64().unwrap_or(f64::NAN)
+        );
+    }
+    if let serde_json::Value::Object(mut m) = summary {
+        m.remove("impacts");
+        print_object(&serde_json::Value::Object(m), false)?;
+    }
     Ok(())
 }

@@ -142,7 +142,11 @@ impl RigidSim {
         let h = duration / steps as f64;
         for _ in 0..steps {
             nonlinear_effects(&self.model, &mut self.data, &self.q, &self.dq)?;
-            for (a, (t, b)) in self.acc.iter_mut().zip(tau.iter().zip(self.data.nle.iter())) {
+            for (a, (t, b)) in self
+                .acc
+                .iter_mut()
+                .zip(tau.iter().zip(self.data.nle.iter()))
+            {
                 *a = t - b;
             }
             if let Some(f) = &self.friction {

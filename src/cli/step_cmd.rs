@@ -28,6 +28,13 @@ pub struct StepArgs {
     /// impact_repetitions, impact_request, preconfigure).
     #[arg(long)]
     targets: Option<String>,
+    /// Restore this controller state (JSON written by --save-state) before the step, to step
+    /// from the middle of a run rather than from a fresh controller.
+    #[arg(long)]
+    state: Option<PathBuf>,
+    /// Write the controller state after the step here (JSON), to chain steps.
+    #[arg(long)]
+    save_state: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -44,7 +51,18 @@ pub fn run_step(a: StepArgs) -> Result<(), Box<dyn std::error::Error>> {
         Some(t) => serde_json::from_str(t).map_err(|e| format!("--targets: {e}"))?,
         None => Targets::default(),
     };
+    if let Some(p) = &a.state {
+        let text =
+            std::fs::read_to_string(p).map_err(|e| format!("--state {}: {e}", p.display()))?;
+        let state =
+            serde_json::from_str(&text).map_err(|e| format!("--state {}: {e}", p.display()))?;
+        ctl.restore(&state)?;
+    }
     let out = ctl.step(a.t, &q, &dq, &targets)?.clone();
+    if let Some(p) = &a.save_state {
+        std::fs::write(p, serde_json::to_string(ctl.state())?)
+            .map_err(|e| format!("--save-state {}: {e}", p.display()))?;
+    }
     let problem = ctl.hqp_problem();
     let c = &problem.constraints;
     // Each task's rows and the weight folded into them as √w (so A, b are what the QP sees).

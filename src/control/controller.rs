@@ -421,6 +421,10 @@ impl Controller {
             .preconfigure
             .unwrap_or(pc.active || pc.activate_at.is_some_and(|ta| t >= ta));
         let want = if active { pc.beta } else { 0.0 };
+        if st.beta_ramp.2 == f64::NEG_INFINITY {
+            // First step: start at the requested weight (there is no earlier torque to jump from).
+            st.beta_ramp = (want, want, t);
+        }
         let (from, to, start) = st.beta_ramp;
         let beta_now = from + (to - from) * smoothstep((t - start) / pc.ramp_time);
         if want != to {

@@ -147,9 +147,9 @@ fn fixtures() -> Vec<HqpProblem> {
             p.levels[0].b = &p.levels[0].a * qd;
             p.levels[1].a = DMatrix::from_fn(m2, 7, |_, _| rng.sym());
             p.levels[1].b = DVector::from_fn(m2, |_, _| rng.sym());
-            for i in 0..7 {
-                p.constraints.lower[i] = -vmax[i];
-                p.constraints.upper[i] = vmax[i];
+            for (i, v) in vmax.iter().enumerate() {
+                p.constraints.lower[i] = -v;
+                p.constraints.upper[i] = *v;
             }
             out.push(p);
         }

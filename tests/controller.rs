@@ -195,11 +195,8 @@ fn beta_ramps_smoothly_and_torque_has_no_jump() {
         );
     }
     for w in taus.windows(2) {
-        for i in 0..7 {
-            assert!(
-                (w[1][i] - w[0][i]).abs() <= 1.0 + 1e-9,
-                "τ rate within 1000 N·m/s"
-            );
+        for (a, b) in w[0].iter().zip(&w[1]) {
+            assert!((b - a).abs() <= 1.0 + 1e-9, "τ rate within 1000 N·m/s");
         }
     }
 }

@@ -33,6 +33,13 @@
 //! A row is added only if the step moves it by more than `rank_tolerance · ‖p‖` (rows are unit
 //! vectors in χ-space, so this is a distance), which keeps W linearly independent: rows parallel
 //! to W, duplicates and rows that are constant on the face are never added.
+//!
+//! Two shortcuts, both exact: with one variable (level 2 of a 6-D level 1 on 7 joints) every row
+//! is an interval on z and the optimum is the clamped scalar least-squares step; when every row
+//! is a bound on its own coordinate (level 1 with box bounds only), the method starts from the
+//! unconstrained minimum-norm step clamped into the box, with the clamped bounds as W (a crash
+//! start: valid for any feasible point and independent W, and usually W is then already the
+//! optimal active set). The first step from an empty W reuses the caller's QR of `Hᵀ`.
 
 use super::linalg::{
     amax, apply_q, apply_qt, axpy, col, dot, matmul, matvec, matvec_t, norm, qr, solve_upper,
@@ -121,6 +128,10 @@ pub(crate) struct ActiveSet {
     coord: Vec<usize>,
     /// Every row is a coordinate row (then `G x` is a gather).
     all_coord: bool,
+    /// Every usable row is a coordinate row of its own column (a plain box: crash start).
+    box_only: bool,
+    /// Usable row of each column (box case).
+    col_row: Vec<usize>,
     in_w: Vec<bool>,
     /// Working set: row indices, side (+1 upper, −1 lower) and "equality" (lo = hi).
     w_rows: Vec<usize>,
@@ -151,6 +162,7 @@ pub(crate) struct ActiveSet {
     vmat: Vec<f64>,
     tau_v: Vec<f64>,
     perm_v: Vec<usize>,
+    norms: Vec<f64>,
     tm: Vec<f64>,
     t1: Vec<f64>,
     t2: Vec<f64>,
@@ -176,6 +188,8 @@ impl ActiveSet {
             row_ok: vec![false; nr_max],
             coord: vec![NOT_COORD; nr_max],
             all_coord: false,
+            box_only: false,
+            col_row: vec![NOT_COORD; nv],
             in_w: vec![false; nr_max],
             w_rows: vec![0; nv],
             w_side: vec![0.0; nv],
@@ -200,6 +214,7 @@ impl ActiveSet {
             vmat: vec![0.0; nv * nv],
             tau_v: vec![0.0; nv],
             perm_v: vec![0; nv],
+            norms: vec![0.0; 2 * nv],
             tm: vec![0.0; mh],
             t1: vec![0.0; nv],
             t2: vec![0.0; nv],
@@ -230,9 +245,26 @@ impl ActiveSet {
         let flat_tol = tol.rank * gamma;
         let mult_tol = tol.optimality * gamma;
         let rank_tol = tol.rank * h_scale;
+        if nv == 1 {
+            return (self.solve_scalar(qp, z, flat_tol), 1);
+        }
         let mut degenerate = false;
+        let mut first = 1;
+        if self.box_only && qp.nr > 0 {
+            self.z_prev[..nv].copy_from_slice(z);
+            if self.crash_box(qp, z, rank_tol, flat_tol) {
+                if z.iter().all(|v| v.is_finite()) {
+                    self.update_values(qp, z);
+                    first = 2;
+                } else {
+                    z.copy_from_slice(&self.z_prev[..nv]);
+                    self.w_len = 0;
+                    self.in_w[..qp.nr].fill(false);
+                }
+            }
+        }
 
-        for iter in 1..=tol.max_iterations {
+        for iter in first..=tol.max_iterations {
             self.factor_working_set(qp);
             let step = self.face_step(qp, z, rank_tol, flat_tol);
             let p_inf = amax(&self.p[..nv]);
@@ -302,6 +334,8 @@ impl ActiveSet {
     /// Marks usable rows and coordinate rows.
     fn classify_rows(&mut self, qp: &QpView, rank_tol: f64) {
         self.all_coord = true;
+        self.box_only = true;
+        self.col_row[..qp.nv].fill(NOT_COORD);
         for i in 0..qp.nr {
             self.in_w[i] = false;
             let mut n2 = 0.0;
@@ -323,7 +357,81 @@ impl ActiveSet {
                 NOT_COORD
             };
             self.all_coord &= self.coord[i] != NOT_COORD;
+            if self.row_ok[i] {
+                match self.coord[i] {
+                    NOT_COORD => self.box_only = false,
+                    j if self.col_row[j] != NOT_COORD => self.box_only = false,
+                    j => self.col_row[j] = i,
+                }
+            }
         }
+    }
+
+    /// One variable (level 2 of a 6-D level 1 on 7 joints): every row bounds z to an interval, so
+    /// the optimum is the scalar least-squares minimiser clamped to their intersection (or, with
+    /// no curvature, the end the linear term points to). Exact; z = 0 lies in the interval.
+    fn solve_scalar(&mut self, qp: &QpView, z: &mut [f64], flat_tol: f64) -> QpOutcome {
+        let (mut a, mut b) = (f64::NEG_INFINITY, f64::INFINITY);
+        for i in 0..qp.nr {
+            if !self.row_ok[i] {
+                continue;
+            }
+            let r = qp.rows[i];
+            let (l, u) = ((qp.lo[i] - self.gz[i]) / r, (qp.hi[i] - self.gz[i]) / r);
+            let (l, u) = if r > 0.0 { (l, u) } else { (u, l) };
+            a = a.max(l);
+            b = b.min(u);
+        }
+        // z is feasible: round-off must not move the interval past it.
+        let (a, b) = (a.min(0.0), b.max(0.0));
+        let h = &qp.h[..qp.mh];
+        let hh = dot(h, h);
+        // Slope and curvature at the current z (res = H z − g).
+        let slope = dot(h, &self.res[..qp.mh]) + qp.c[0];
+        let step = if hh > 0.0 {
+            -slope / hh
+        } else if slope.abs() > flat_tol {
+            -slope * f64::INFINITY
+        } else {
+            0.0
+        };
+        let step = step.max(a).min(b);
+        if !step.is_finite() {
+            return QpOutcome::Unbounded;
+        }
+        z[0] += step;
+        QpOutcome::Optimal
+    }
+
+    /// Crash start for a plain box: the unconstrained (minimum-norm) step, clamped into the box,
+    /// with the clamped bounds as the initial working set. Any feasible start with independent
+    /// working rows is valid for the primal method; this one is usually the optimum's active set
+    /// already, which saves one iteration per active bound. Returns whether it moved z.
+    fn crash_box(&mut self, qp: &QpView, z: &mut [f64], rank_tol: f64, flat_tol: f64) -> bool {
+        self.w_len = 0;
+        self.factor_working_set(qp);
+        if self.face_step(qp, z, rank_tol, flat_tol) != Step::Newton {
+            return false;
+        }
+        for (j, zj) in z.iter_mut().enumerate().take(qp.nv) {
+            let target = *zj + self.p[j];
+            let i = self.col_row[j];
+            *zj = target;
+            if i == NOT_COORD {
+                continue;
+            }
+            // Row i is s·z_j with s = ±1.
+            let s = qp.rows[i + j * qp.ldr];
+            let v = s * target;
+            if v > qp.hi[i] {
+                *zj = qp.hi[i] * s;
+                self.add(i, 1.0);
+            } else if v < qp.lo[i] {
+                *zj = qp.lo[i] * s;
+                self.add(i, -1.0);
+            }
+        }
+        true
     }
 
     /// `G z` and the residual `H z − g`.
@@ -379,6 +487,7 @@ impl ActiveSet {
             w,
             &mut self.tau_g,
             &mut self.perm_g,
+            &mut self.norms,
             0.0,
             false,
         );
@@ -429,6 +538,7 @@ impl ActiveSet {
             q,
             &mut self.tau_b,
             &mut self.perm_b,
+            &mut self.norms,
             rank_tol,
             true,
         );
@@ -465,6 +575,7 @@ impl ActiveSet {
                 rho,
                 &mut self.tau_v,
                 &mut self.perm_v,
+                &mut self.norms,
                 0.0,
                 false,
             );
@@ -518,8 +629,8 @@ impl ActiveSet {
             Step::Ray
         } else {
             solve_upper(ht.qr, ht.ld, rho, y);
-            for j in 0..mh {
-                y[j] = -self.res[ht.perm[j]] - y[j];
+            for (v, &row) in y[..mh].iter_mut().zip(ht.perm) {
+                *v = -self.res[row] - *v;
             }
             solve_upper_t(ht.qr, ht.ld, rho, y);
             y[rho..].fill(0.0);

@@ -401,7 +401,7 @@ impl ClarabelHqp {
 
     /// The least-violation QP; sets the relaxation from its solution. `Ok(false)` if it failed.
     fn least_violation(&mut self, problem: &HqpProblem) -> Result<bool, Error> {
-        let (n, mc, me) = (self.n, self.mc, self.me);
+        let (n, mc) = (self.n, self.mc);
         let Some(lv) = self.lv.as_mut() else {
             return Ok(false);
         };
@@ -449,11 +449,10 @@ impl ClarabelHqp {
             lv.b[i] = or_one(c.upper[i]);
             lv.b[n + i] = or_one(-c.lower[i]);
         }
-        for j in 0..mc {
-            lv.b[2 * n + j] = or_one(c.c_upper[j] / cscale[j]);
-            lv.b[2 * n + mc + j] = or_one(-c.c_lower[j] / cscale[j]);
+        for (j, s) in cscale.iter().enumerate() {
+            lv.b[2 * n + j] = or_one(c.c_upper[j] / s);
+            lv.b[2 * n + mc + j] = or_one(-c.c_lower[j] / s);
         }
-        let _ = me;
         lv.solve()?;
         let sol = &lv.solver.solution;
         if map_status(sol.status) != LevelStatus::Optimal {
@@ -496,8 +495,7 @@ fn perp_part(a: &DMatrix<f64>, l: &DVector<f64>, tol: f64) -> DVector<f64> {
 
 /// Rows scaled to unit norm (zero rows kept) and the right-hand side scaled alike.
 fn normalised(e: &DMatrix<f64>, f: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>) {
-    let (mut ebar, s) = normalised_rows(e);
-    let _ = &mut ebar;
+    let (ebar, s) = normalised_rows(e);
     let fbar = DVector::from_iterator(f.len(), f.iter().zip(s.iter()).map(|(f, s)| f / s));
     (ebar, fbar)
 }
@@ -506,10 +504,10 @@ fn normalised(e: &DMatrix<f64>, f: &DVector<f64>) -> (DMatrix<f64>, DVector<f64>
 fn normalised_rows(c: &DMatrix<f64>) -> (DMatrix<f64>, Vec<f64>) {
     let mut out = c.clone();
     let mut scale = vec![1.0; c.nrows()];
-    for i in 0..c.nrows() {
+    for (i, s) in scale.iter_mut().enumerate() {
         let nrm = c.row(i).norm();
         if nrm > 0.0 {
-            scale[i] = nrm;
+            *s = nrm;
             out.row_mut(i).scale_mut(1.0 / nrm);
         }
     }

@@ -30,6 +30,9 @@ use nalgebra::{DMatrix, DVector};
 ///    from one pivoted QR of `(A_k Z)ᵀ`. A level that ends without an optimum (iteration limit,
 ///    numerical failure, unbounded) still freezes its task value at the returned point, so the
 ///    levels below cannot worsen it.
+///
+/// A solve depends on the problem only, never on the solves before it (no warm start), so a
+/// replayed or restored controller reproduces its results bit for bit.
 #[derive(Clone, Debug)]
 pub struct DenseHqp {
     settings: HqpSettings,
@@ -65,6 +68,7 @@ pub struct DenseHqp {
     ht: Vec<f64>,
     tau_h: Vec<f64>,
     perm_h: Vec<usize>,
+    norms: Vec<f64>,
     tmp_n: Vec<f64>,
     tmp_m: Vec<f64>,
     active: ActiveSet,
@@ -118,6 +122,7 @@ impl DenseHqp {
             ht: vec![0.0; n * mh_max.max(me)],
             tau_h: vec![0.0; n.max(me)],
             perm_h: vec![0; mh_max.max(me).max(n)],
+            norms: vec![0.0; 2 * mh_max.max(me)],
             tmp_n: vec![0.0; n.max(mh_max)],
             tmp_m: vec![0.0; mh_max.max(me).max(mc).max(n)],
             active: ActiveSet::new(nv_max, mh_max, nr_max),
@@ -305,12 +310,13 @@ impl DenseHqp {
                 me,
                 &mut self.tau_h,
                 &mut self.perm_h,
+                &mut self.norms,
                 rank_tol,
                 true,
             );
             let y = &mut self.chi0;
-            for k in 0..rank {
-                y[k] = self.fbar[self.perm_h[k]];
+            for (v, &row) in y[..rank].iter_mut().zip(&self.perm_h) {
+                *v = self.fbar[row];
             }
             solve_upper_t(&self.ht, n, rank, y);
             apply_q(&self.ht, n, n, &self.tau_h, rank, y);
@@ -494,6 +500,7 @@ impl DenseHqp {
                 m,
                 &mut self.tau_h,
                 &mut self.perm_h,
+                &mut self.norms,
                 self.settings.rank_tolerance * h_norm,
                 true,
             );

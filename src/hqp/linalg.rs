@@ -124,13 +124,14 @@ pub(crate) fn apply_reflector(v_tail: &[f64], tau: f64, y: &mut [f64]) {
 }
 
 /// Householder QR of the m × q matrix in `a`, `A P = Q R`, in place; with `pivot` the column of
-/// largest remaining norm goes first (LAPACK `geqp3` without the norm downdating, which these sizes
-/// do not need) and the factorisation stops at the first pivot with norm ≤ `tol`.
+/// largest remaining norm goes first (LAPACK `geqp3`: norms downdated, recomputed when
+/// cancellation makes the downdate unreliable) and the factorisation stops at the first pivot
+/// with norm ≤ `tol`.
 ///
 /// Returns the rank r: `R` is `a`'s upper trapezoid (rows `0..r`), the reflectors `0..r` are
 /// below the diagonal with their τ in `tau`, and `perm[j]` is the original index of column j.
 /// Without `pivot`, all `min(m, q)` reflectors are made and the rank counts the diagonal entries
-/// with `|R_jj| > tol`. Allocation-free.
+/// with `|R_jj| > tol`. `norms` is scratch of length ≥ 2q. Allocation-free.
 #[allow(clippy::too_many_arguments)] // reason: LAPACK-style in-place factorisation
 pub(crate) fn qr(
     a: &mut [f64],
@@ -139,47 +140,68 @@ pub(crate) fn qr(
     q: usize,
     tau: &mut [f64],
     perm: &mut [usize],
+    norms: &mut [f64],
     tol: f64,
     pivot: bool,
 ) -> usize {
     for (j, p) in perm[..q].iter_mut().enumerate() {
         *p = j;
     }
+    let (n2, n2_ref) = norms[..2 * q].split_at_mut(q);
+    if pivot {
+        for c in 0..q {
+            let v = &a[c * lda..c * lda + m];
+            n2[c] = dot(v, v);
+            n2_ref[c] = n2[c];
+        }
+    }
     let k = m.min(q);
     let mut rank = 0;
     for j in 0..k {
         if pivot {
             let mut best = j;
-            let mut best_norm = -1.0;
-            for c in j..q {
-                let v = &a[c * lda + j..c * lda + m];
-                let n2 = dot(v, v);
-                if n2 > best_norm {
-                    best_norm = n2;
+            for c in j + 1..q {
+                if n2[c] > n2[best] {
                     best = c;
                 }
             }
-            if best_norm.sqrt() <= tol {
+            if n2[best].sqrt() <= tol {
                 return rank;
             }
             if best != j {
-                for i in 0..m {
-                    a.swap(i + j * lda, i + best * lda);
-                }
+                let (lo, hi) = a.split_at_mut(best * lda);
+                lo[j * lda..j * lda + m].swap_with_slice(&mut hi[..m]);
                 perm.swap(j, best);
+                n2.swap(j, best);
+                n2_ref.swap(j, best);
             }
         }
-        let t = make_reflector(&mut a[j * lda + j..j * lda + m]);
+        let (head, tail) = a.split_at_mut((j + 1) * lda);
+        let colj = &mut head[j * lda + j..j * lda + m];
+        let t = make_reflector(colj);
         tau[j] = t;
-        if a[j * lda + j].abs() > tol {
+        if colj[0].abs() > tol {
             rank += 1;
         }
-        if t != 0.0 {
-            let (head, tail) = a.split_at_mut((j + 1) * lda);
-            let v = &head[j * lda + j + 1..j * lda + m];
-            for c in 0..q - j - 1 {
-                let y = &mut tail[c * lda + j..c * lda + m];
-                apply_reflector(v, t, y);
+        let v = &colj[1..];
+        for (c, y) in tail.chunks_mut(lda).take(q - j - 1).enumerate() {
+            let y = &mut y[j..m];
+            if t != 0.0 {
+                let (y0, ys) = y.split_at_mut(1);
+                let s = t * (y0[0] + dot(v, ys));
+                y0[0] -= s;
+                axpy(-s, v, ys);
+            }
+            if pivot {
+                let c = j + 1 + c;
+                let r = n2[c] - y[0] * y[0];
+                if r <= 1e-4 * n2_ref[c] {
+                    let ys = &y[1..];
+                    n2[c] = dot(ys, ys);
+                    n2_ref[c] = n2[c];
+                } else {
+                    n2[c] = r;
+                }
             }
         }
     }
@@ -247,7 +269,10 @@ mod tests {
         let orig = a.clone();
         let mut tau = vec![0.0; q];
         let mut perm = vec![0; q];
-        let r = qr(&mut a, m, m, q, &mut tau, &mut perm, 1e-10, true);
+        let mut norms = vec![0.0; 2 * q];
+        let r = qr(
+            &mut a, m, m, q, &mut tau, &mut perm, &mut norms, 1e-10, true,
+        );
         assert_eq!(r, 4);
         // Q R P^T reproduces the rank-r part: column perm[j] = Q [R_:j; 0].
         for j in 0..q {

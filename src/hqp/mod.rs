@@ -22,6 +22,29 @@
 //!   linearly dependent equality rows that eq. 1 produces once bounds are active.
 //! - [`ClarabelHqp`], the reference: eq. 1 literally, one Clarabel interior-point QP per level.
 //!
+//! ```
+//! use nalgebra::{DMatrix, DVector};
+//! use preimpact::hqp::{ClarabelHqp, DenseHqp, HqpProblem, HqpSettings, LevelStatus};
+//!
+//! // Level 1: χ₁ + χ₂ = 2 (one task row); level 2: χ₂ as close to 3 as allowed; χ ∈ [−1, 1.5]².
+//! let mut p = HqpProblem::new(2, &[1, 1], 0, 0)?;
+//! p.levels[0].a = DMatrix::from_row_slice(1, 2, &[1.0, 1.0]);
+//! p.levels[0].b[0] = 2.0;
+//! p.levels[1].a = DMatrix::from_row_slice(1, 2, &[0.0, 1.0]);
+//! p.levels[1].b[0] = 3.0;
+//! p.constraints.lower.fill(-1.0);
+//! p.constraints.upper.fill(1.5);
+//!
+//! let mut dense = DenseHqp::new(&p, HqpSettings::default())?; // allocates once
+//! let s = dense.solve(&p)?; // allocation-free
+//! assert_eq!(s.status, [LevelStatus::Optimal, LevelStatus::Optimal]);
+//! assert!((s.chi[0] - 0.5).abs() < 1e-12 && (s.chi[1] - 1.5).abs() < 1e-12);
+//!
+//! let mut reference = ClarabelHqp::new(&p, HqpSettings::default())?;
+//! assert!((&reference.solve(&p)?.chi - DVector::from_vec(vec![0.5, 1.5])).amax() < 1e-6);
+//! # Ok::<(), preimpact::Error>(())
+//! ```
+//!
 //! The dense path exists for speed: Clarabel takes 44–78 µs per 7-variable level on these
 //! machines (an interior-point method cannot warm-start), while the controller's whole step has
 //! to fit in 20 µs. Clarabel stays as the independent reference the dense path is tested

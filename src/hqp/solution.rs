@@ -24,7 +24,8 @@ pub enum LevelStatus {
 /// The result of solving every level.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct HqpSolution {
-    /// The final χ, dim n. Always finite.
+    /// The final χ, dim n. Always finite. Serialised as a plain array.
+    #[serde(serialize_with = "plain_array")]
     pub chi: DVector<f64>,
     /// One status per level.
     pub status: Vec<LevelStatus>,
@@ -32,6 +33,10 @@ pub struct HqpSolution {
     pub objective: Vec<f64>,
     /// Iterations per level (the dense path counts its phase-1 iterations in level 0).
     pub iterations: Vec<usize>,
+}
+
+fn plain_array<S: serde::Serializer>(v: &DVector<f64>, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(v.iter())
 }
 
 impl HqpSolution {

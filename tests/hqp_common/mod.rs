@@ -180,3 +180,250 @@ pub fn scale(p: &HqpProblem, k: usize) -> f64 {
 pub fn finite(s: &HqpSolution) -> bool {
     s.chi.iter().all(|x| x.is_finite()) && s.objective.iter().all(|x| x.is_finite())
 }
+
+/// The degenerate families of DESIGN.md and the issue, by index `kind` (0–6).
+pub const DEGENERATE_KINDS: [&str; 7] = [
+    "design: bounds active at level 1, 1-D level 2",
+    "duplicate rows",
+    "zero rows",
+    "parallel constraints",
+    "lower == upper",
+    "start outside the joint limits",
+    "all at once",
+];
+
+pub fn degenerate_problem(rng: &mut Rng, kind: usize) -> HqpProblem {
+    let n = 7;
+    let all = kind == 6;
+    let general = if kind == 1 || kind == 3 || all { 4 } else { 0 };
+    let equalities = if (kind == 1 || kind == 2 || all) && rng.chance(0.5) {
+        2
+    } else {
+        0
+    };
+    let levels = if kind == 0 { 2 } else { rng.int(2, 3) };
+    let mut p = random_problem(
+        rng,
+        Shape {
+            n,
+            levels,
+            general,
+            equalities,
+            rank1: 6,
+            linear: 0,
+        },
+    );
+    if kind == 0 {
+        // Level 1 wants more than the velocity bounds allow; level 2 is one row.
+        let vmax = DVector::from_fn(n, |_, _| rng.uniform(0.5, 2.5));
+        let qd = DVector::from_fn(n, |i, _| vmax[i] * rng.uniform(-2.0, 2.0));
+        p.levels[0].b = &p.levels[0].a * qd;
+        let m2 = p.levels[1].a.nrows();
+        p.levels[1].a = p.levels[1].a.rows(0, 1.min(m2)).into_owned();
+        p.levels[1].b = p.levels[1].b.rows(0, 1).into_owned();
+        p = with_level_rows(p, &[6, 1]);
+        for i in 0..n {
+            p.constraints.lower[i] = -vmax[i];
+            p.constraints.upper[i] = vmax[i];
+        }
+    }
+    if kind == 1 || all {
+        // Duplicated task rows (same b: consistent; different b: least squares), duplicated
+        // general and equality rows.
+        let a = &mut p.levels[0].a;
+        let r = a.row(0).into_owned();
+        a.set_row(3, &r);
+        if rng.chance(0.5) {
+            p.levels[0].b[3] = p.levels[0].b[0];
+        }
+        let c = &mut p.constraints;
+        let r = c.c.row(0).into_owned();
+        c.c.set_row(1, &r);
+        c.c_lower[1] = c.c_lower[0];
+        c.c_upper[1] = c.c_upper[0] + rng.uniform(0.0, 0.5) * f64::from(u8::from(rng.chance(0.5)));
+        if c.e.nrows() == 2 {
+            let r = c.e.row(0).into_owned();
+            c.e.set_row(1, &r);
+            c.f[1] = c.f[0];
+        }
+    }
+    if kind == 2 || all {
+        let a = &mut p.levels[0].a;
+        a.row_mut(2).fill(0.0);
+        let last = p.levels.len() - 1;
+        p.levels[last].a.row_mut(0).fill(0.0);
+        if p.constraints.e.nrows() == 2 {
+            p.constraints.e.row_mut(1).fill(0.0);
+            p.constraints.f[1] = 0.0;
+        }
+    }
+    if kind == 3 || all {
+        // General rows parallel to box rows and to each other, often active together.
+        let c = &mut p.constraints;
+        let i = rng.int(0, n - 1);
+        c.lower[i] = c.lower[i].max(-1.0);
+        c.upper[i] = c.upper[i].min(1.0);
+        c.c.row_mut(2).fill(0.0);
+        c.c[(2, i)] = rng.uniform(0.5, 2.0);
+        let s = c.c[(2, i)];
+        // s χ_i ∈ [s lower_i, s upper_i]: the box row again, active whenever it is.
+        c.c_lower[2] = s * c.lower[i];
+        c.c_upper[2] = s * c.upper[i];
+        let r = c.c.row(0).into_owned() * -2.0;
+        c.c.set_row(3, &r);
+        c.c_lower[3] = -2.0 * c.c_upper[0];
+        c.c_upper[3] = -2.0 * c.c_lower[0];
+    }
+    if kind == 4 || all {
+        for _ in 0..rng.int(1, 3) {
+            let i = rng.int(0, n - 1);
+            let v = p.constraints.lower[i].max(-1.0);
+            p.constraints.lower[i] = v;
+            p.constraints.upper[i] = v;
+        }
+    }
+    if kind == 5 || all {
+        for _ in 0..rng.int(1, 3) {
+            let i = rng.int(0, n - 1);
+            let (l, u) = if rng.chance(0.5) {
+                (rng.uniform(0.05, 0.5), rng.uniform(0.6, 1.5))
+            } else {
+                (rng.uniform(-1.5, -0.6), rng.uniform(-0.5, -0.05))
+            };
+            p.constraints.lower[i] = l;
+            p.constraints.upper[i] = u;
+        }
+    }
+    if (kind == 3 || kind == 4 || kind == 5 || all)
+        && (p.constraints.c.nrows() > 0 || p.constraints.e.nrows() > 0)
+    {
+        // Keep the general rows and equalities consistent with the new box.
+        let c = &mut p.constraints;
+        let inside = DVector::from_fn(n, |i, _| {
+            let (l, u) = (c.lower[i].max(-2.0), c.upper[i].min(2.0));
+            0.5 * (l + u)
+        });
+        let cx = &c.c * &inside;
+        for j in 0..cx.len() {
+            c.c_lower[j] = c.c_lower[j].min(cx[j]);
+            c.c_upper[j] = c.c_upper[j].max(cx[j]);
+        }
+        c.f = &c.e * &inside;
+    }
+    p
+}
+
+/// The same problem with other level sizes (rows taken from the front).
+pub fn with_level_rows(p: HqpProblem, rows: &[usize]) -> HqpProblem {
+    let (_, mc, me) = p.structure();
+    let mut q = HqpProblem::new(p.n, rows, mc, me).expect("structure");
+    for (k, l) in q.levels.iter_mut().enumerate() {
+        let m = rows[k];
+        l.a = p.levels[k].a.rows(0, m).into_owned();
+        l.b = p.levels[k].b.rows(0, m).into_owned();
+        l.linear = p.levels[k].linear.clone();
+    }
+    q.constraints = p.constraints;
+    q
+}
+
+/// An infeasible problem: contradicting general rows, general rows against the box, or
+/// inconsistent equalities (kind 0–2).
+pub fn infeasible_problem(rng: &mut Rng, kind: usize) -> HqpProblem {
+    let n = 7;
+    let (general, equalities) = match kind {
+        0 => (3, 0),
+        1 => (2, 0),
+        _ => (1, 2),
+    };
+    let levels = rng.int(2, 3);
+    let mut p = random_problem(
+        rng,
+        Shape {
+            n,
+            levels,
+            general,
+            equalities,
+            rank1: 6,
+            linear: 0,
+        },
+    );
+    let c = &mut p.constraints;
+    match kind {
+        0 => {
+            // c₁ χ ≥ 1 and c₁ χ ≤ −1 (as two rows, the second scaled).
+            let r = c.c.row(0).into_owned();
+            c.c.set_row(1, &(r * 3.0));
+            c.c_lower[0] = 1.0;
+            c.c_upper[0] = f64::INFINITY;
+            c.c_lower[1] = f64::NEG_INFINITY;
+            c.c_upper[1] = -3.0;
+        }
+        1 => {
+            // A row that the box cannot reach.
+            for i in 0..n {
+                c.lower[i] = -0.5;
+                c.upper[i] = 0.5;
+            }
+            c.c.row_mut(0).fill(1.0);
+            c.c_lower[0] = 5.0;
+            c.c_upper[0] = 6.0;
+        }
+        _ => {
+            // Two copies of one equality with different right-hand sides.
+            let r = c.e.row(0).into_owned();
+            c.e.set_row(1, &r);
+            c.f[1] = c.f[0] + 1.0;
+        }
+    }
+    p
+}
+
+/// `p` with its tasks scaled by 10^±3 and its box by 10^±2 (general rows and equalities follow
+/// the box, so feasibility is kept).
+pub fn rescaled(rng: &mut Rng, mut p: HqpProblem) -> HqpProblem {
+    let task = 10f64.powf(rng.uniform(-3.0, 3.0));
+    let space = 10f64.powf(rng.uniform(-2.0, 2.0));
+    for l in &mut p.levels {
+        l.a *= task;
+        l.b *= task * space;
+        l.linear *= task * task * space;
+    }
+    let c = &mut p.constraints;
+    c.lower *= space;
+    c.upper *= space;
+    c.c_lower *= space;
+    c.c_upper *= space;
+    c.f *= space;
+    p
+}
+
+/// One problem of the reliability mix and whether it is infeasible by construction:
+/// Panda-shaped random (35 %), degenerate (30 %), rescaled (15 %), other sizes n = 2–12 with
+/// 1–4 levels (10 %), infeasible (10 %).
+pub fn reliability_problem(rng: &mut Rng) -> (HqpProblem, bool) {
+    let u = rng.unit();
+    if u < 0.35 {
+        (mixed_problem(rng), false)
+    } else if u < 0.65 {
+        let kind = rng.int(0, 6);
+        (degenerate_problem(rng, kind), false)
+    } else if u < 0.80 {
+        let p = mixed_problem(rng);
+        (rescaled(rng, p), false)
+    } else if u < 0.90 {
+        let n = rng.int(2, 12);
+        let shape = Shape {
+            n,
+            levels: rng.int(1, 4),
+            general: rng.int(0, 3),
+            equalities: rng.int(0, 2.min(n - 1)),
+            rank1: rng.int(1, 6),
+            linear: rng.int(0, 1) as u8,
+        };
+        (random_problem(rng, shape), false)
+    } else {
+        let kind = rng.int(0, 2);
+        (infeasible_problem(rng, kind), true)
+    }
+}

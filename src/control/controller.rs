@@ -139,6 +139,7 @@ pub struct Controller {
     contact: ContactWorkspace,
     jac: Matrix6xX<f64>,
     g: Vec<f64>,
+    zeros: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
     state: ControllerState,
@@ -237,6 +238,7 @@ impl Controller {
             contact: ContactWorkspace::new(&model),
             jac: Matrix6xX::zeros(n),
             g: vec![0.0; n],
+            zeros: vec![0.0; n],
             lower: vec![0.0; n],
             upper: vec![0.0; n],
             scenario,
@@ -448,25 +450,18 @@ impl Controller {
         };
 
         // Planner; the impact model gives each approach its speed (eq. 10 inverted).
-        let (model, data, contact, tool, material) = (
+        let (model, data, contact, tool, material, zeros) = (
             &self.model,
             &mut self.data,
             &mut self.contact,
             self.tool,
             sc.material,
+            &self.zeros,
         );
         let q_star = &st.q_star;
         let mut predicted = None;
         let mut speed = |r: &ImpactRequest| -> f64 {
-            let zero = [0.0; 16];
-            let Ok(terms) = compute_contact_terms(
-                model,
-                data,
-                contact,
-                q_star,
-                &zero[..model.nv.min(16)],
-                tool,
-            ) else {
+            let Ok(terms) = compute_contact_terms(model, data, contact, q_star, zeros, tool) else {
                 return f64::NAN;
             };
             let p = material.impulse_for_force(r.force);
@@ -500,14 +495,14 @@ impl Controller {
         write_clik_rows(&mut l1.a, &mut l1.b, 0, &clik, 1.0);
         l1.linear.fill(0.0);
         // Level 2: β · eq. 16 + α · eq. 17 + damping.
-        let grad_scaled = scale;
+        // With normalisation the row is eq. 16 for w/w_ref: both w and ∇w scale by 1/w_ref.
         write_impact_measure_rows(
             &mut l2.a,
             &mut l2.b,
             0,
             self.measure.w * scale,
             &self.measure.grad,
-            pc.horizon * grad_scaled,
+            pc.horizon * scale,
             beta,
         );
         write_midrange_rows(

@@ -13,7 +13,9 @@ use preimpact::algorithm::{forward_kinematics, frame_jacobian};
 use preimpact::hqp::{ClarabelHqp, DenseHqp, HqpProblem, HqpSettings, LevelStatus};
 use preimpact::{sample_models, Data};
 use std::hint::black_box;
-use std::time::Instant;
+use support::percentiles;
+
+mod support;
 
 fn main() {
     let problems = fixtures();
@@ -54,7 +56,7 @@ fn main() {
             "  level 2 with {label} row(s): {active:.2} bounds active, {:.2} + {:.2} active-set iterations on average",
             iters[0], iters[1]
         );
-        let d50 = percentiles(&format!("DenseHqp    (m2 = {label})"), 64, 20_000, |k| {
+        let (d50, _) = percentiles(&format!("DenseHqp    (m2 = {label})"), 64, 20_000, |k| {
             let p = set[k % set.len()];
             let d = &mut dense[p.levels[1].a.nrows()];
             black_box(&d.solve(black_box(p)).expect("valid").chi);
@@ -69,37 +71,13 @@ fn main() {
             let s = clar[p.levels[1].a.nrows()].solve(p).expect("valid");
             assert!(s.status.iter().all(|s| *s == LevelStatus::Optimal));
         }
-        let c50 = percentiles(&format!("ClarabelHqp (m2 = {label})"), 4, 2_000, |k| {
+        let (c50, _) = percentiles(&format!("ClarabelHqp (m2 = {label})"), 4, 2_000, |k| {
             let p = set[k % set.len()];
             let c = &mut clar[p.levels[1].a.nrows()];
             black_box(&c.solve(black_box(p)).expect("valid").chi);
         });
         println!("  ratio Clarabel / dense (p50): {:.1}×", c50 / d50);
     }
-}
-
-/// Per-call percentiles in µs over `samples` batches of `batch` calls; returns the median.
-fn percentiles(name: &str, batch: usize, samples: usize, mut op: impl FnMut(usize)) -> f64 {
-    for k in 0..200 * batch.min(16) {
-        op(k);
-    }
-    let mut times = Vec::with_capacity(samples);
-    for s in 0..samples {
-        let t0 = Instant::now();
-        for k in 0..batch {
-            op(s * batch + k);
-        }
-        times.push(t0.elapsed().as_secs_f64() * 1e6 / batch as f64);
-    }
-    times.sort_by(f64::total_cmp);
-    let p = |x: f64| times[((times.len() - 1) as f64 * x) as usize];
-    println!(
-        "  {name:<24} p50 {:>8.2} µs   p99 {:>8.2} µs   min {:>8.2} µs  (per call, batches of {batch})",
-        p(0.5),
-        p(0.99),
-        times[0]
-    );
-    p(0.5)
 }
 
 /// SplitMix64, so that the fixtures are the same on every run.

@@ -98,3 +98,66 @@ fn a_planned_impact_in_closed_loop() {
     assert!(d.approach_speed > 0.0 && d.predicted_impulse > 0.0);
     assert_eq!(ctl.state().resyncs, 0);
 }
+
+#[test]
+fn starting_outside_the_joint_limits_recovers() {
+    // Joints 1 and 7 start 0.05 rad beyond their limits: the q̇ bounds must drive them back
+    // (never make the HQP infeasible) and τ must stay within the limits meanwhile.
+    let scenario = Scenario::default();
+    let dt = scenario.control_period;
+    let mut ctl = Controller::new(scenario).unwrap();
+    let model = ctl.model().clone();
+    let tool = model.frame_id(preimpact::sample_models::PANDA_TCP).unwrap();
+    let mut q0 = READY;
+    q0[0] = model.joints[0].limits.upper + 0.05;
+    q0[6] = model.joints[6].limits.lower - 0.05;
+    let data = Data::new(&model);
+    let mut sim = RigidSim::new(
+        model.clone(),
+        data,
+        tool,
+        &q0,
+        SimSettings {
+            table: None,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let limits = model.effort_limit();
+    let mut inside_at = None;
+    for k in 0..3000 {
+        let t = k as f64 * dt;
+        let out = ctl.step(t, &sim.q, &sim.dq, &Default::default()).unwrap();
+        for (i, tau) in out.tau.iter().enumerate() {
+            assert!(
+                tau.is_finite() && tau.abs() <= limits[i],
+                "t = {t}: τ{} = {tau}",
+                i + 1
+            );
+        }
+        assert!(out
+            .diagnostics
+            .hqp_status
+            .iter()
+            .all(|s| *s == preimpact::hqp::LevelStatus::Optimal));
+        let tau = out.tau.clone();
+        sim.advance(&tau, dt).unwrap();
+        let inside = model
+            .joints
+            .iter()
+            .zip(&sim.q)
+            .all(|(j, q)| *q >= j.limits.lower && *q <= j.limits.upper);
+        if inside && inside_at.is_none() {
+            inside_at = Some(t);
+        }
+    }
+    let t_in = inside_at.expect("the joints came back inside their limits");
+    assert!(t_in < 1.0, "back inside after {t_in} s");
+    for (j, q) in model.joints.iter().zip(&sim.q) {
+        assert!(
+            *q >= j.limits.lower && *q <= j.limits.upper,
+            "{} = {q} after 3 s",
+            j.name
+        );
+    }
+}

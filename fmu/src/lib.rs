@@ -1,10 +1,19 @@
 //! `preimpact-fmu`: the preimpact controller as an FMI co-simulation unit (PreImpact.fmu).
 //!
-//! This crate is a thin shell over the core crate: it will hold only the FMI entry points, the
-//! one variable table and the packaging (see the FMU issue). For now it carries what every FMI
-//! face shares: the model identifier and the robot description the FMU ships as
-//! `resources/panda.urdf`.
+//! A thin shell over the core crate (DESIGN.md, FMI; STYLE.md items 11–15):
+//! - [`variables`]: the ONE variable table, the `modelDescription.xml` it generates and the GUID;
+//! - [`model`]: the model adapter (parameters, inputs, outputs, the core `Controller`), no FMI types;
+//! - [`instance`]: one instance's FMI-version-independent lifecycle (state, time, logger, FMU states);
+//! - [`fmi2`]: the FMI 2.0 Co-Simulation C ABI, hand-written.
+//!
+//! It also carries what every FMI face shares: the model identifier and the robot description
+//! the FMU ships as `resources/panda.urdf`. FMI 3.0 and the packaging are still to come.
 #![warn(missing_docs)]
+
+pub mod fmi2;
+pub mod instance;
+pub mod model;
+pub mod variables;
 
 /// The FMI `modelIdentifier`: the binary is `binaries/<platform>/PreImpact.so`.
 pub const MODEL_IDENTIFIER: &str = "PreImpact";

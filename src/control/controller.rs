@@ -205,7 +205,7 @@ impl Controller {
             q_star: vec![0.0; n],
             dq_star: vec![0.0; n],
             tau: vec![0.0; n],
-            beta_ramp: (0.0, 0.0, f64::NEG_INFINITY),
+            beta_ramp: (0.0, 0.0, 0.0),
             last_request: 0,
             next_scheduled: 0,
             w_ref: 0.0,
@@ -366,7 +366,8 @@ impl Controller {
         for (c, v) in dq.iter().enumerate() {
             tool_twist += self.jac.column(c) * *v;
         }
-        if !st.initialized {
+        let first = !st.initialized;
+        if first {
             st.initialized = true;
             st.q_star.copy_from_slice(q);
             st.dq_star.fill(0.0);
@@ -423,7 +424,7 @@ impl Controller {
             .preconfigure
             .unwrap_or(pc.active || pc.activate_at.is_some_and(|ta| t >= ta));
         let want = if active { pc.beta } else { 0.0 };
-        if st.beta_ramp.2 == f64::NEG_INFINITY {
+        if first {
             // First step: start at the requested weight (there is no earlier torque to jump from).
             st.beta_ramp = (want, want, t);
         }

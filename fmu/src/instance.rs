@@ -1,0 +1,466 @@
+//! One FMU instance and its FMI-version-independent lifecycle (STYLE.md items 11, 13, 14): the
+//! state, the communication time, the logger, the FMU states it owns, and the calls into the
+//! [`Model`]. The state-machine table itself sits at the top of each glue file (`fmi2.rs`).
+
+use crate::model::{Model, ModelError, ModelSnapshot};
+use serde::{Deserialize, Serialize};
+use std::collections::HashSet;
+
+/// Status of a call, with FMI's numeric values (FMI 2 and FMI 3 agree on 0–4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(i32)]
+pub enum Status {
+    /// All well.
+    Ok = 0,
+    /// Something is odd, the results are usable.
+    Warning = 1,
+    /// The step was not taken; roll back or stop.
+    Discard = 2,
+    /// This instance cannot go on (except from a stored FMU state).
+    Error = 3,
+    /// No instance can go on.
+    Fatal = 4,
+}
+
+/// The lifecycle states of FMI 2.0 Co-Simulation, as bit flags so that a mask lists the
+/// states in which a call is allowed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[repr(u32)]
+pub enum State {
+    /// Before instantiation, or after a fatal error.
+    StartAndEnd = 1 << 0,
+    /// After instantiation.
+    Instantiated = 1 << 1,
+    /// Between enter and exit initialization mode.
+    InitializationMode = 1 << 2,
+    /// Ready for the next step.
+    StepComplete = 1 << 3,
+    /// An asynchronous step runs (never: steps are synchronous).
+    StepInProgress = 1 << 4,
+    /// The last step was discarded.
+    StepFailed = 1 << 5,
+    /// An asynchronous step was cancelled (never).
+    StepCanceled = 1 << 6,
+    /// After terminate, or after an error.
+    Terminated = 1 << 7,
+}
+
+/// A set of [`State`]s.
+pub type StateMask = u32;
+
+impl State {
+    /// The state's bit.
+    pub const fn bit(self) -> StateMask {
+        self as u32
+    }
+}
+
+/// A failed call: its status and a message saying what was expected and what was received.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Problem {
+    /// Discard, Error or Fatal.
+    pub status: Status,
+    /// The reason.
+    pub message: String,
+}
+
+impl Problem {
+    /// An error with `message`.
+    pub fn error(message: impl Into<String>) -> Problem {
+        Problem {
+            status: Status::Error,
+            message: message.into(),
+        }
+    }
+}
+
+impl From<ModelError> for Problem {
+    fn from(e: ModelError) -> Problem {
+        let status = match e {
+            ModelError::Discard(_) => Status::Discard,
+            _ => Status::Error,
+        };
+        Problem {
+            status,
+            message: e.to_string(),
+        }
+    }
+}
+
+/// Whether two communication points are the same, relative to their size (1e-9, at least 1e-9 s).
+pub fn is_close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * 1f64.max(a.abs()).max(b.abs())
+}
+
+/// Receives log messages: status, category, message.
+pub type Logger = Box<dyn Fn(Status, &str, &str)>;
+
+/// The communication time: `base + n·h`, exact for constant steps (no accumulated round-off).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Clock {
+    /// Time at the last change of step size.
+    pub base: f64,
+    /// The current step size.
+    pub h: f64,
+    /// Steps of size `h` since `base`.
+    pub n: u64,
+}
+
+impl Clock {
+    fn start(t: f64) -> Clock {
+        Clock {
+            base: t,
+            h: 0.0,
+            n: 0,
+        }
+    }
+
+    /// The current communication point.
+    pub fn time(&self) -> f64 {
+        self.base + self.n as f64 * self.h
+    }
+
+    fn advance(&mut self, h: f64) {
+        if h != self.h {
+            *self = Clock {
+                base: self.time(),
+                h,
+                n: 0,
+            };
+        }
+        self.n += 1;
+    }
+}
+
+/// What an FMU state holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct InstanceSnapshot {
+    state: State,
+    start_time: f64,
+    stop_time: Option<f64>,
+    clock: Clock,
+    model: ModelSnapshot,
+}
+
+/// Format tag of serialized FMU states.
+const STATE_FORMAT: &str = "preimpact-fmu-state/1";
+
+#[derive(Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SerialState {
+    format: String,
+    guid: String,
+    state: State,
+    start_time: f64,
+    stop_time: Option<f64>,
+    clock: Clock,
+    model: serde_json::Value,
+}
+
+impl InstanceSnapshot {
+    /// The bytes of `fmi2SerializeFMUstate` (JSON, with a format tag and the GUID).
+    pub fn to_bytes(&self) -> Result<Vec<u8>, Problem> {
+        let s = SerialState {
+            format: STATE_FORMAT.into(),
+            guid: crate::variables::guid(),
+            state: self.state,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            clock: self.clock,
+            model: self.model.to_value()?,
+        };
+        serde_json::to_vec(&s).map_err(|e| Problem::error(format!("FMU state: {e}")))
+    }
+
+    /// Reads [`InstanceSnapshot::to_bytes`]' output; the format and GUID must match.
+    pub fn from_bytes(bytes: &[u8]) -> Result<InstanceSnapshot, Problem> {
+        let s: SerialState =
+            serde_json::from_slice(bytes).map_err(|e| Problem::error(format!("FMU state: {e}")))?;
+        if s.format != STATE_FORMAT {
+            return Err(Problem::error(format!(
+                "FMU state: expected format {STATE_FORMAT}, received {}",
+                s.format
+            )));
+        }
+        let guid = crate::variables::guid();
+        if s.guid != guid {
+            return Err(Problem::error(format!(
+                "FMU state: expected GUID {guid}, received {}",
+                s.guid
+            )));
+        }
+        Ok(InstanceSnapshot {
+            state: s.state,
+            start_time: s.start_time,
+            stop_time: s.stop_time,
+            clock: s.clock,
+            model: ModelSnapshot::from_value(s.model)?,
+        })
+    }
+}
+
+/// One instance.
+pub struct Instance {
+    /// The instance name given at instantiation.
+    pub name: String,
+    /// Lifecycle state.
+    pub state: State,
+    /// Whether `Ok`-level messages are logged (errors always are).
+    pub logging_on: bool,
+    /// The controller adapter.
+    pub model: Model,
+    start_time: f64,
+    stop_time: Option<f64>,
+    clock: Clock,
+    logger: Logger,
+    /// Addresses of the FMU states this instance handed out and has not freed.
+    pub fmu_states: HashSet<usize>,
+}
+
+impl Instance {
+    /// A new instance in state `Instantiated`.
+    pub fn new(name: &str, logging_on: bool, logger: Logger) -> Instance {
+        Instance {
+            name: name.to_owned(),
+            state: State::Instantiated,
+            logging_on,
+            model: Model::new(),
+            start_time: 0.0,
+            stop_time: None,
+            clock: Clock::start(0.0),
+            logger,
+            fmu_states: HashSet::new(),
+        }
+    }
+
+    /// Logs; `Ok` messages only with logging on.
+    pub fn log(&self, status: Status, message: &str) {
+        if status == Status::Ok && !self.logging_on {
+            return;
+        }
+        let category = if status == Status::Ok {
+            "logEvents"
+        } else {
+            "logStatusError"
+        };
+        (self.logger)(status, category, message);
+    }
+
+    /// The one escalation rule: Error → `Terminated`, Fatal → `StartAndEnd`; returns `status`.
+    pub fn escalate(&mut self, status: Status) -> Status {
+        match status {
+            Status::Error if self.state != State::StartAndEnd => self.state = State::Terminated,
+            Status::Fatal => self.state = State::StartAndEnd,
+            _ => {}
+        }
+        status
+    }
+
+    /// The current communication point.
+    pub fn time(&self) -> f64 {
+        self.clock.time()
+    }
+
+    /// `fmi2SetupExperiment`: start time and optional stop time (tolerance is unused: the
+    /// controller is discrete).
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Result<(), Problem> {
+        if !start.is_finite() {
+            return Err(Problem::error(format!(
+                "startTime must be finite, received {start}"
+            )));
+        }
+        if let Some(s) = stop {
+            if s.is_nan() || s < start {
+                return Err(Problem::error(format!(
+                    "stopTime must be >= startTime = {start}, received {s}"
+                )));
+            }
+        }
+        self.start_time = start;
+        self.stop_time = stop;
+        self.clock = Clock::start(start);
+        Ok(())
+    }
+
+    /// Enter initialization mode.
+    pub fn enter_initialization(&mut self) -> Result<(), Problem> {
+        self.state = State::InitializationMode;
+        Ok(())
+    }
+
+    /// Exit initialization mode: the controller is built from the parameters.
+    pub fn exit_initialization(&mut self) -> Result<(), Problem> {
+        self.model.exit_initialization(self.start_time)?;
+        self.state = State::StepComplete;
+        Ok(())
+    }
+
+    /// One communication step. `t` must be the current communication point and `h > 0`; the
+    /// step may not pass the stop time. A discarded step leaves the instance in `StepFailed`.
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), Problem> {
+        if !(h > 0.0 && h.is_finite()) {
+            return Err(Problem::error(format!(
+                "communicationStepSize must be finite and > 0, received {h}"
+            )));
+        }
+        let expected = self.time();
+        if !is_close(t, expected) {
+            return Err(Problem::error(format!(
+                "currentCommunicationPoint: expected {expected}, received {t}"
+            )));
+        }
+        if let Some(stop) = self.stop_time {
+            if expected + h > stop && !is_close(expected + h, stop) {
+                return Err(Problem::error(format!(
+                    "step to {} passes stopTime = {stop}",
+                    expected + h
+                )));
+            }
+        }
+        match self.model.do_step(expected, h) {
+            Ok(()) => {
+                self.clock.advance(h);
+                Ok(())
+            }
+            Err(e) => {
+                let p = Problem::from(e);
+                if p.status == Status::Discard {
+                    self.state = State::StepFailed;
+                }
+                Err(p)
+            }
+        }
+    }
+
+    /// Terminate.
+    pub fn terminate(&mut self) -> Result<(), Problem> {
+        self.state = State::Terminated;
+        Ok(())
+    }
+
+    /// Reset to the state after instantiation (FMU states stay valid).
+    pub fn reset(&mut self) -> Result<(), Problem> {
+        self.model.set_start_values();
+        self.start_time = 0.0;
+        self.stop_time = None;
+        self.clock = Clock::start(0.0);
+        self.state = State::Instantiated;
+        Ok(())
+    }
+
+    /// A snapshot for `fmi2GetFMUstate`.
+    pub fn snapshot(&self) -> InstanceSnapshot {
+        InstanceSnapshot {
+            state: self.state,
+            start_time: self.start_time,
+            stop_time: self.stop_time,
+            clock: self.clock,
+            model: self.model.snapshot(),
+        }
+    }
+
+    /// `fmi2SetFMUstate`: everything, including the lifecycle state and the time.
+    pub fn restore(&mut self, s: &InstanceSnapshot) -> Result<(), Problem> {
+        self.model.restore(&s.model)?;
+        self.state = s.state;
+        self.start_time = s.start_time;
+        self.stop_time = s.stop_time;
+        self.clock = s.clock;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::variables::Vr;
+    use std::cell::RefCell;
+    use std::rc::Rc;
+
+    fn instance() -> (Instance, Rc<RefCell<Vec<String>>>) {
+        let log = Rc::new(RefCell::new(Vec::new()));
+        let sink = log.clone();
+        let i = Instance::new(
+            "test",
+            false,
+            Box::new(move |s, c, m| sink.borrow_mut().push(format!("{s:?} {c} {m}"))),
+        );
+        (i, log)
+    }
+
+    #[test]
+    fn clock_is_start_plus_n_steps() {
+        let mut c = Clock::start(0.1);
+        for _ in 0..1000 {
+            c.advance(0.001);
+        }
+        assert_eq!(c.time(), 0.1 + 1000.0 * 0.001);
+        c.advance(0.002);
+        assert!(is_close(c.time(), 1.102));
+        assert!(!is_close(1.0, 1.0 + 1e-6));
+        assert!(is_close(1e6, 1e6 + 1e-4));
+    }
+
+    #[test]
+    fn time_checks_state_expected_and_received() {
+        let (mut i, _) = instance();
+        i.setup_experiment(0.0, Some(0.002)).unwrap();
+        i.enter_initialization().unwrap();
+        i.exit_initialization().unwrap();
+        let e = i.do_step(0.5, 0.001).unwrap_err();
+        assert!(
+            e.message.contains("expected 0, received 0.5"),
+            "{}",
+            e.message
+        );
+        assert!(i.do_step(0.0, 0.0).is_err());
+        assert!(i.do_step(0.0, f64::NAN).is_err());
+        i.do_step(0.0, 0.001).unwrap();
+        i.do_step(0.001, 0.001).unwrap();
+        let e = i.do_step(0.002, 0.001).unwrap_err();
+        assert!(e.message.contains("stopTime"), "{}", e.message);
+        assert!(i.setup_experiment(1.0, Some(0.5)).is_err());
+    }
+
+    #[test]
+    fn escalation_and_logging() {
+        let (mut i, log) = instance();
+        i.log(Status::Ok, "quiet");
+        assert!(log.borrow().is_empty());
+        i.log(Status::Error, "loud");
+        assert_eq!(log.borrow()[0], "Error logStatusError loud");
+        assert_eq!(i.escalate(Status::Discard), Status::Discard);
+        assert_eq!(i.state, State::Instantiated);
+        i.escalate(Status::Error);
+        assert_eq!(i.state, State::Terminated);
+        i.escalate(Status::Fatal);
+        assert_eq!(i.state, State::StartAndEnd);
+        i.escalate(Status::Error);
+        assert_eq!(
+            i.state,
+            State::StartAndEnd,
+            "Error never revives a fatal instance"
+        );
+    }
+
+    #[test]
+    fn serialized_state_round_trips_and_checks_its_header() {
+        let (mut i, _) = instance();
+        i.enter_initialization().unwrap();
+        i.exit_initialization().unwrap();
+        i.do_step(0.0, 0.001).unwrap();
+        let s = i.snapshot();
+        let bytes = s.to_bytes().unwrap();
+        assert_eq!(InstanceSnapshot::from_bytes(&bytes).unwrap(), s);
+        let text = String::from_utf8(bytes).unwrap();
+        let wrong = text.replace(STATE_FORMAT, "other/1");
+        assert!(InstanceSnapshot::from_bytes(wrong.as_bytes()).is_err());
+        let wrong = text.replace(&crate::variables::guid(), "{0}");
+        let e = InstanceSnapshot::from_bytes(wrong.as_bytes()).unwrap_err();
+        assert!(e.message.contains("expected GUID"), "{}", e.message);
+        i.do_step(0.001, 0.001).unwrap();
+        i.restore(&s).unwrap();
+        assert_eq!(i.time(), 0.001);
+        assert_eq!(i.model.get_real(Vr::Time as u32), Ok(0.001));
+    }
+}

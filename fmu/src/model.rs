@@ -1,0 +1,770 @@
+//! The model adapter (STYLE.md item 11, after Reference-FMUs' `include/model.h`): it holds the
+//! FMU's parameters, inputs and outputs as plain values, builds the core [`Controller`] when
+//! initialization ends, and steps it. It never sees an FMI type; the glue never sees the robot.
+//!
+//! Behaviour worth knowing:
+//! - Parameters are `fixed`: settable until [`Model::exit_initialization`], rejected afterwards.
+//!   Outputs and `time` are never settable.
+//! - Until the first step the outputs are placeholders: τ = 0, q* = q, everything else 0. The
+//!   controller is sampled: inputs set before [`Model::do_step`] act in that step, so outputs
+//!   never depend directly on inputs.
+//! - A communication step `h` must be a whole multiple `n·Δt` of `control_period`; the step runs
+//!   the controller `n` times with the inputs held.
+//! - Non-finite inputs, `impact.force < 0`, `impact.repetitions < 1` or `impact.request < 0` (and
+//!   any input the core rejects) make the step [`ModelError::Discard`]: τ becomes
+//!   [`Controller::hold_torque`] (the last torque, rate limited towards gravity compensation at
+//!   the last valid q*), the other outputs and `time` keep their last values.
+
+use crate::variables::{Causality, Kind, Vr, VARIABLES};
+use preimpact::control::{
+    Controller, ControllerState, GainPreset, PayloadSpec, Scenario, StepOutput, Targets,
+};
+use preimpact::hqp::LevelStatus;
+use serde::{Deserialize, Serialize};
+
+/// Why a model hook failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ModelError {
+    /// No variable has this value reference.
+    UnknownValueReference(u32),
+    /// The variable exists with another type.
+    WrongType {
+        /// Its name.
+        name: &'static str,
+        /// Its FMI type.
+        actual: &'static str,
+        /// The type of the call.
+        requested: &'static str,
+    },
+    /// The variable cannot be set now.
+    NotSettable {
+        /// Its name.
+        name: &'static str,
+        /// Why.
+        reason: &'static str,
+    },
+    /// The step was not taken; τ holds (see the module doc).
+    Discard(String),
+    /// Invalid parameters, step size, call or snapshot.
+    Invalid(String),
+}
+
+impl std::fmt::Display for ModelError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ModelError::UnknownValueReference(vr) => write!(
+                f,
+                "unknown value reference {vr} (expected 0..={})",
+                crate::variables::COUNT - 1
+            ),
+            ModelError::WrongType {
+                name,
+                actual,
+                requested,
+            } => write!(f, "variable {name} is {actual}, not {requested}"),
+            ModelError::NotSettable { name, reason } => {
+                write!(f, "variable {name} cannot be set: {reason}")
+            }
+            ModelError::Discard(m) | ModelError::Invalid(m) => f.write_str(m),
+        }
+    }
+}
+
+/// The parameters (see their rows in [`VARIABLES`]).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Parameters {
+    control_period: f64,
+    gains: i32,
+    alpha: f64,
+    beta: f64,
+    ramp_time: f64,
+    restitution: f64,
+    effective_duration: f64,
+    payload_mass: f64,
+    payload_com: [f64; 3],
+}
+
+/// The inputs.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Inputs {
+    q: [f64; 7],
+    dq: [f64; 7],
+    impact_position: [f64; 3],
+    impact_normal: [f64; 3],
+    impact_force: f64,
+    impact_request: i32,
+    impact_repetitions: i32,
+    preconfigure: bool,
+}
+
+/// The outputs.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Outputs {
+    tau: [f64; 7],
+    q_star: [f64; 7],
+    dq_star: [f64; 7],
+    tool_position: [f64; 3],
+    w: f64,
+    predicted_impulse: f64,
+    phase: i32,
+    hqp_status: [i32; 2],
+}
+
+/// Everything that restores a [`Model`] exactly.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelSnapshot {
+    time: f64,
+    parameters: Parameters,
+    inputs: Inputs,
+    outputs: Outputs,
+    /// `None` before initialization ended.
+    controller: Option<ControllerState>,
+}
+
+impl ModelSnapshot {
+    /// The snapshot as JSON (numbers round-trip bit for bit).
+    pub fn to_json(&self) -> Result<Vec<u8>, ModelError> {
+        serde_json::to_vec(&self.to_value()?)
+            .map_err(|e| ModelError::Invalid(format!("snapshot: {e}")))
+    }
+
+    /// Reads [`ModelSnapshot::to_json`]'s output.
+    pub fn from_json(bytes: &[u8]) -> Result<ModelSnapshot, ModelError> {
+        let v: serde_json::Value = serde_json::from_slice(bytes)
+            .map_err(|e| ModelError::Invalid(format!("snapshot: {e}")))?;
+        Self::from_value(v)
+    }
+
+    /// The snapshot as a JSON value. Every number of a snapshot is finite, so JSON holds it
+    /// exactly (serde_json's `float_roundtrip`).
+    pub fn to_value(&self) -> Result<serde_json::Value, ModelError> {
+        serde_json::to_value(self).map_err(|e| ModelError::Invalid(format!("snapshot: {e}")))
+    }
+
+    /// Reads [`ModelSnapshot::to_value`]'s output.
+    pub fn from_value(v: serde_json::Value) -> Result<ModelSnapshot, ModelError> {
+        serde_json::from_value(v).map_err(|e| ModelError::Invalid(format!("snapshot: {e}")))
+    }
+}
+
+/// A mutable reference to the storage of one variable.
+enum Slot<'a> {
+    Real(&'a mut f64),
+    Integer(&'a mut i32),
+    Boolean(&'a mut bool),
+}
+
+impl Slot<'_> {
+    fn type_name(&self) -> &'static str {
+        match self {
+            Slot::Real(_) => "Real",
+            Slot::Integer(_) => "Integer",
+            Slot::Boolean(_) => "Boolean",
+        }
+    }
+}
+
+/// The controller as the FMU sees it.
+pub struct Model {
+    time: f64,
+    parameters: Parameters,
+    inputs: Inputs,
+    outputs: Outputs,
+    controller: Option<Controller>,
+}
+
+impl Default for Model {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+fn status_code(s: &LevelStatus) -> i32 {
+    match s {
+        LevelStatus::Optimal => 0,
+        LevelStatus::Infeasible => 1,
+        LevelStatus::IterationLimit => 2,
+        LevelStatus::NumericalError => 3,
+    }
+}
+
+impl Model {
+    /// A model holding the start values of the table; no controller yet.
+    pub fn new() -> Model {
+        let mut m = Model {
+            time: 0.0,
+            parameters: Parameters::default(),
+            inputs: Inputs::default(),
+            outputs: Outputs::default(),
+            controller: None,
+        };
+        m.set_start_values();
+        m
+    }
+
+    /// Hook: every variable with a start value in [`VARIABLES`] takes it; the controller is dropped.
+    pub fn set_start_values(&mut self) {
+        self.controller = None;
+        self.outputs = Outputs::default();
+        self.time = 0.0;
+        for v in VARIABLES {
+            match (self.slot(v.vr), v.kind) {
+                (Slot::Real(x), Kind::Real(Some(s))) => *x = s,
+                (Slot::Integer(x), Kind::Integer(Some(s))) => *x = s,
+                (Slot::Boolean(x), Kind::Boolean(Some(s))) => *x = s,
+                _ => {}
+            }
+        }
+    }
+
+    /// The one dispatch from value reference to storage: exhaustive over [`Vr`], so a variable of
+    /// the table without storage does not compile.
+    fn slot(&mut self, vr: Vr) -> Slot<'_> {
+        use Vr::*;
+        let (i, o, p) = (&mut self.inputs, &mut self.outputs, &mut self.parameters);
+        match vr {
+            Time => Slot::Real(&mut self.time),
+            Q1 | Q2 | Q3 | Q4 | Q5 | Q6 | Q7 => Slot::Real(&mut i.q[vr.offset(Q1)]),
+            Dq1 | Dq2 | Dq3 | Dq4 | Dq5 | Dq6 | Dq7 => Slot::Real(&mut i.dq[vr.offset(Dq1)]),
+            ImpactPosition1 | ImpactPosition2 | ImpactPosition3 => {
+                Slot::Real(&mut i.impact_position[vr.offset(ImpactPosition1)])
+            }
+            ImpactNormal1 | ImpactNormal2 | ImpactNormal3 => {
+                Slot::Real(&mut i.impact_normal[vr.offset(ImpactNormal1)])
+            }
+            ImpactForce => Slot::Real(&mut i.impact_force),
+            ImpactRequest => Slot::Integer(&mut i.impact_request),
+            ImpactRepetitions => Slot::Integer(&mut i.impact_repetitions),
+            Preconfigure => Slot::Boolean(&mut i.preconfigure),
+            Tau1 | Tau2 | Tau3 | Tau4 | Tau5 | Tau6 | Tau7 => {
+                Slot::Real(&mut o.tau[vr.offset(Tau1)])
+            }
+            QStar1 | QStar2 | QStar3 | QStar4 | QStar5 | QStar6 | QStar7 => {
+                Slot::Real(&mut o.q_star[vr.offset(QStar1)])
+            }
+            DqStar1 | DqStar2 | DqStar3 | DqStar4 | DqStar5 | DqStar6 | DqStar7 => {
+                Slot::Real(&mut o.dq_star[vr.offset(DqStar1)])
+            }
+            ToolPosition1 | ToolPosition2 | ToolPosition3 => {
+                Slot::Real(&mut o.tool_position[vr.offset(ToolPosition1)])
+            }
+            W => Slot::Real(&mut o.w),
+            PredictedImpulse => Slot::Real(&mut o.predicted_impulse),
+            Phase => Slot::Integer(&mut o.phase),
+            HqpStatus1 | HqpStatus2 => Slot::Integer(&mut o.hqp_status[vr.offset(HqpStatus1)]),
+            ControlPeriod => Slot::Real(&mut p.control_period),
+            Gains => Slot::Integer(&mut p.gains),
+            Alpha => Slot::Real(&mut p.alpha),
+            Beta => Slot::Real(&mut p.beta),
+            RampTime => Slot::Real(&mut p.ramp_time),
+            Restitution => Slot::Real(&mut p.restitution),
+            EffectiveDuration => Slot::Real(&mut p.effective_duration),
+            PayloadMass => Slot::Real(&mut p.payload_mass),
+            PayloadCom1 | PayloadCom2 | PayloadCom3 => {
+                Slot::Real(&mut p.payload_com[vr.offset(PayloadCom1)])
+            }
+        }
+    }
+
+    fn lookup(&mut self, vr: u32, requested: &'static str) -> Result<Slot<'_>, ModelError> {
+        let v = Vr::from_u32(vr).ok_or(ModelError::UnknownValueReference(vr))?;
+        let slot = self.slot(v);
+        if slot.type_name() != requested {
+            return Err(ModelError::WrongType {
+                name: v.variable().name,
+                actual: slot.type_name(),
+                requested,
+            });
+        }
+        Ok(slot)
+    }
+
+    fn settable(&self, vr: u32) -> Result<(), ModelError> {
+        let Some(v) = Vr::from_u32(vr) else {
+            return Err(ModelError::UnknownValueReference(vr));
+        };
+        let v = v.variable();
+        let reason = match v.causality {
+            Causality::Input => return Ok(()),
+            Causality::Parameter if self.controller.is_none() => return Ok(()),
+            Causality::Parameter => "a fixed parameter, settable only before initialization ends",
+            Causality::Output => "an output",
+            Causality::Independent => "the independent variable",
+        };
+        Err(ModelError::NotSettable {
+            name: v.name,
+            reason,
+        })
+    }
+
+    /// Hook: reads a Real.
+    pub fn get_real(&mut self, vr: u32) -> Result<f64, ModelError> {
+        match self.lookup(vr, "Real")? {
+            Slot::Real(x) => Ok(*x),
+            _ => unreachable!("lookup checked the type"),
+        }
+    }
+
+    /// Hook: reads an Integer.
+    pub fn get_integer(&mut self, vr: u32) -> Result<i32, ModelError> {
+        match self.lookup(vr, "Integer")? {
+            Slot::Integer(x) => Ok(*x),
+            _ => unreachable!("lookup checked the type"),
+        }
+    }
+
+    /// Hook: reads a Boolean.
+    pub fn get_boolean(&mut self, vr: u32) -> Result<bool, ModelError> {
+        match self.lookup(vr, "Boolean")? {
+            Slot::Boolean(x) => Ok(*x),
+            _ => unreachable!("lookup checked the type"),
+        }
+    }
+
+    /// Hook: writes a Real input or (before initialization ends) parameter.
+    pub fn set_real(&mut self, vr: u32, value: f64) -> Result<(), ModelError> {
+        self.lookup(vr, "Real")?;
+        self.settable(vr)?;
+        if let Slot::Real(x) = self.lookup(vr, "Real")? {
+            *x = value;
+        }
+        Ok(())
+    }
+
+    /// Hook: writes an Integer input or parameter.
+    pub fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), ModelError> {
+        self.lookup(vr, "Integer")?;
+        self.settable(vr)?;
+        if let Slot::Integer(x) = self.lookup(vr, "Integer")? {
+            *x = value;
+        }
+        Ok(())
+    }
+
+    /// Hook: writes a Boolean input.
+    pub fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), ModelError> {
+        self.lookup(vr, "Boolean")?;
+        self.settable(vr)?;
+        if let Slot::Boolean(x) = self.lookup(vr, "Boolean")? {
+            *x = value;
+        }
+        Ok(())
+    }
+
+    /// Whether initialization has ended (the controller exists).
+    pub fn initialized(&self) -> bool {
+        self.controller.is_some()
+    }
+
+    /// The scenario the parameters describe (the core defaults for everything else).
+    pub fn scenario(&self) -> Result<Scenario, ModelError> {
+        let p = &self.parameters;
+        let gains = match p.gains {
+            0 => GainPreset::Paper,
+            1 => GainPreset::Precise,
+            g => {
+                return Err(ModelError::Invalid(format!(
+                    "gains: expected 0 (paper) or 1 (precise), received {g}"
+                )))
+            }
+        };
+        let mut s = Scenario {
+            control_period: p.control_period,
+            gains,
+            ..Scenario::default()
+        };
+        s.preconfiguration.alpha = p.alpha;
+        s.preconfiguration.beta = p.beta;
+        s.preconfiguration.ramp_time = p.ramp_time;
+        s.material.restitution = p.restitution;
+        s.material.effective_duration = p.effective_duration;
+        if p.payload_mass != 0.0 || p.payload_com != [0.0; 3] {
+            s.payload = Some(PayloadSpec {
+                mass: p.payload_mass,
+                com: p.payload_com,
+                inertia: [[0.0; 3]; 3],
+            });
+        }
+        Ok(s)
+    }
+
+    /// Hook: ends initialization at `start_time`: builds the controller from the parameters and
+    /// calculates the initial outputs.
+    pub fn exit_initialization(&mut self, start_time: f64) -> Result<(), ModelError> {
+        let scenario = self.scenario()?;
+        let controller = Controller::new(scenario)
+            .map_err(|e| ModelError::Invalid(format!("parameters: {e}")))?;
+        self.controller = Some(controller);
+        self.time = start_time;
+        self.calculate_values();
+        Ok(())
+    }
+
+    /// Hook: the initial outputs (placeholders until the first step, see the module doc).
+    pub fn calculate_values(&mut self) {
+        self.outputs = Outputs {
+            q_star: self.inputs.q,
+            ..Outputs::default()
+        };
+    }
+
+    /// The first input that is not finite or out of range, by name.
+    fn check_inputs(&mut self) -> Result<(), String> {
+        for v in VARIABLES.iter().filter(|v| v.causality == Causality::Input) {
+            match self.slot(v.vr) {
+                Slot::Real(x) if !x.is_finite() => {
+                    return Err(format!("input {} is not finite ({x})", v.name))
+                }
+                _ => {}
+            }
+        }
+        let i = &self.inputs;
+        if i.impact_force < 0.0 {
+            return Err(format!(
+                "input impact.force must be >= 0, received {}",
+                i.impact_force
+            ));
+        }
+        if i.impact_repetitions < 1 {
+            return Err(format!(
+                "input impact.repetitions must be >= 1, received {}",
+                i.impact_repetitions
+            ));
+        }
+        if i.impact_request < 0 {
+            return Err(format!(
+                "input impact.request must be >= 0, received {}",
+                i.impact_request
+            ));
+        }
+        Ok(())
+    }
+
+    fn targets(&self) -> Targets {
+        let i = &self.inputs;
+        Targets {
+            impact_position: i.impact_position,
+            impact_normal: i.impact_normal,
+            impact_force: i.impact_force,
+            // Both checked non-negative by check_inputs.
+            impact_repetitions: i.impact_repetitions.max(1) as u32,
+            impact_request: i.impact_request.max(0) as u64,
+            preconfigure: Some(i.preconfigure),
+        }
+    }
+
+    fn write_outputs(outputs: &mut Outputs, out: &StepOutput) {
+        outputs.tau.copy_from_slice(&out.tau);
+        let d = &out.diagnostics;
+        outputs.q_star.copy_from_slice(&d.q_star);
+        outputs.dq_star.copy_from_slice(&d.dq_star);
+        outputs.tool_position = d.tool_position;
+        outputs.w = d.w;
+        outputs.predicted_impulse = d.predicted_impulse;
+        outputs.phase = d.phase as i32;
+        for (s, l) in outputs.hqp_status.iter_mut().zip(&d.hqp_status) {
+            *s = status_code(l);
+        }
+    }
+
+    /// Hook: one communication step from `t` of size `h` (a multiple of `control_period`).
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), ModelError> {
+        let dt = self.parameters.control_period;
+        let n = (h / dt).round();
+        if !(n >= 1.0 && (n * dt - h).abs() <= 1e-9 * h.max(dt)) {
+            return Err(ModelError::Invalid(format!(
+                "communication step size must be a positive multiple of control_period = {dt} s, received {h} s"
+            )));
+        }
+        if self.controller.is_none() {
+            return Err(ModelError::Invalid("do_step before initialization".into()));
+        }
+        let checked = self.check_inputs();
+        let targets = self.targets();
+        let Some(c) = self.controller.as_mut() else {
+            unreachable!("checked above");
+        };
+        let mut result = checked;
+        if result.is_ok() {
+            for k in 0..n as u64 {
+                match c.step(t + k as f64 * dt, &self.inputs.q, &self.inputs.dq, &targets) {
+                    Ok(out) => Self::write_outputs(&mut self.outputs, out),
+                    Err(e) => {
+                        result = Err(format!("the controller rejected the inputs: {e}"));
+                        break;
+                    }
+                }
+            }
+        }
+        match result {
+            Ok(()) => {
+                self.time = t + h;
+                Ok(())
+            }
+            Err(reason) => {
+                self.outputs.tau.copy_from_slice(c.hold_torque());
+                Err(ModelError::Discard(format!(
+                    "{reason}; step discarded, tau holds"
+                )))
+            }
+        }
+    }
+
+    /// A snapshot of everything that evolves.
+    pub fn snapshot(&self) -> ModelSnapshot {
+        ModelSnapshot {
+            time: self.time,
+            parameters: self.parameters.clone(),
+            inputs: self.inputs.clone(),
+            outputs: self.outputs.clone(),
+            controller: self.controller.as_ref().map(|c| c.state().clone()),
+        }
+    }
+
+    /// Restores a snapshot (rebuilding the controller if the parameters differ).
+    pub fn restore(&mut self, s: &ModelSnapshot) -> Result<(), ModelError> {
+        match &s.controller {
+            None => self.controller = None,
+            Some(state) => {
+                if self.controller.is_none() || self.parameters != s.parameters {
+                    let saved = std::mem::replace(&mut self.parameters, s.parameters.clone());
+                    let built = self.scenario().and_then(|sc| {
+                        Controller::new(sc)
+                            .map_err(|e| ModelError::Invalid(format!("snapshot: {e}")))
+                    });
+                    match built {
+                        Ok(c) => self.controller = Some(c),
+                        Err(e) => {
+                            self.parameters = saved;
+                            return Err(e);
+                        }
+                    }
+                }
+                if let Some(c) = self.controller.as_mut() {
+                    c.restore(state)
+                        .map_err(|e| ModelError::Invalid(format!("snapshot: {e}")))?;
+                }
+            }
+        }
+        self.time = s.time;
+        self.parameters = s.parameters.clone();
+        self.inputs = s.inputs.clone();
+        self.outputs = s.outputs.clone();
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::variables::{model_description_fmi2, COUNT};
+
+    fn ready() -> Model {
+        let mut m = Model::new();
+        m.exit_initialization(0.0)
+            .expect("default parameters are valid");
+        m
+    }
+
+    fn outputs_bits(m: &mut Model) -> Vec<u64> {
+        VARIABLES
+            .iter()
+            .filter(|v| v.causality == Causality::Output)
+            .map(|v| match v.kind {
+                Kind::Real(_) => m.get_real(v.vr as u32).unwrap().to_bits(),
+                _ => m.get_integer(v.vr as u32).unwrap() as u64,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_xml_variable_is_dispatched_with_its_type_and_nothing_else_is() {
+        let xml = model_description_fmi2("2026-01-01T00:00:00Z");
+        let vars = crate::variables::tests::parse_variables(&xml);
+        let mut m = Model::new();
+        for (vr, ty, name) in &vars {
+            let (r, i, b) = (
+                m.get_real(*vr).is_ok(),
+                m.get_integer(*vr).is_ok(),
+                m.get_boolean(*vr).is_ok(),
+            );
+            let expect = (ty == "Real", ty == "Integer", ty == "Boolean");
+            assert_eq!((r, i, b), expect, "{name}");
+        }
+        // The reverse: whatever the dispatch accepts is in the XML with that type.
+        for vr in 0..COUNT + 100 {
+            for (ty, ok) in [
+                ("Real", m.get_real(vr).is_ok()),
+                ("Integer", m.get_integer(vr).is_ok()),
+                ("Boolean", m.get_boolean(vr).is_ok()),
+            ] {
+                if ok {
+                    assert!(
+                        vars.iter().any(|(v, t, _)| *v == vr && t == ty),
+                        "vr {vr} {ty}"
+                    );
+                }
+            }
+        }
+        assert_eq!(
+            m.get_real(COUNT),
+            Err(ModelError::UnknownValueReference(COUNT))
+        );
+    }
+
+    #[test]
+    fn start_values_are_those_of_the_table() {
+        let mut m = Model::new();
+        for v in VARIABLES {
+            match v.kind {
+                Kind::Real(Some(s)) => assert_eq!(m.get_real(v.vr as u32), Ok(s), "{}", v.name),
+                Kind::Integer(Some(s)) => {
+                    assert_eq!(m.get_integer(v.vr as u32), Ok(s), "{}", v.name)
+                }
+                Kind::Boolean(Some(s)) => {
+                    assert_eq!(m.get_boolean(v.vr as u32), Ok(s), "{}", v.name)
+                }
+                _ => {}
+            }
+        }
+    }
+
+    #[test]
+    fn set_respects_causality_type_and_phase() {
+        let mut m = Model::new();
+        assert!(m.set_real(Vr::Alpha as u32, 0.5).is_ok());
+        assert!(m.set_real(Vr::Q3 as u32, 0.1).is_ok());
+        assert!(matches!(
+            m.set_real(Vr::Tau1 as u32, 1.0),
+            Err(ModelError::NotSettable { name: "tau[1]", .. })
+        ));
+        assert!(matches!(
+            m.set_real(Vr::Time as u32, 1.0),
+            Err(ModelError::NotSettable { .. })
+        ));
+        assert!(matches!(
+            m.set_real(Vr::ImpactRequest as u32, 1.0),
+            Err(ModelError::WrongType {
+                actual: "Integer",
+                ..
+            })
+        ));
+        assert!(m.set_boolean(Vr::Preconfigure as u32, true).is_ok());
+        m.exit_initialization(0.0).unwrap();
+        assert!(matches!(
+            m.set_real(Vr::Alpha as u32, 0.7),
+            Err(ModelError::NotSettable { name: "alpha", .. })
+        ));
+        assert_eq!(m.get_real(Vr::Alpha as u32), Ok(0.5));
+        assert!(m.set_integer(Vr::ImpactRequest as u32, 1).is_ok());
+    }
+
+    #[test]
+    fn bad_parameters_fail_initialization_with_the_reason() {
+        let mut m = Model::new();
+        m.set_integer(Vr::Gains as u32, 7).unwrap();
+        let e = m.exit_initialization(0.0).unwrap_err();
+        assert!(e.to_string().contains("received 7"), "{e}");
+        let mut m = Model::new();
+        m.set_real(Vr::ControlPeriod as u32, -1.0).unwrap();
+        assert!(m.exit_initialization(0.0).is_err());
+        assert!(!m.initialized());
+    }
+
+    #[test]
+    fn a_step_produces_finite_torques_and_advances_time() {
+        let mut m = ready();
+        assert_eq!(m.get_real(Vr::Tau1 as u32), Ok(0.0));
+        m.do_step(0.0, 0.001).unwrap();
+        let tau: Vec<f64> = (0..7)
+            .map(|i| m.get_real(Vr::Tau1 as u32 + i).unwrap())
+            .collect();
+        assert!(tau.iter().all(|t| t.is_finite()));
+        assert!(
+            tau.iter().any(|t| *t != 0.0),
+            "gravity compensation is not zero"
+        );
+        assert_eq!(m.get_real(Vr::Time as u32), Ok(0.001));
+        assert!(m.get_real(Vr::ToolPosition3 as u32).unwrap() > 0.0);
+        // A multiple of the period runs several control steps.
+        m.do_step(0.001, 0.005).unwrap();
+        assert_eq!(m.get_real(Vr::Time as u32), Ok(0.006));
+        assert!(m.do_step(0.006, 0.0015).is_err());
+        assert!(m.do_step(0.006, -0.001).is_err());
+    }
+
+    #[test]
+    fn non_finite_or_out_of_range_inputs_discard_with_the_hold_torque() {
+        let mut m = ready();
+        m.do_step(0.0, 0.001).unwrap();
+        let before = m.get_real(Vr::Tau2 as u32).unwrap();
+        m.set_real(Vr::Dq4 as u32, f64::NAN).unwrap();
+        match m.do_step(0.001, 0.001) {
+            Err(ModelError::Discard(msg)) => assert!(msg.contains("dq[4]"), "{msg}"),
+            other => panic!("{other:?}"),
+        }
+        let held = m.get_real(Vr::Tau2 as u32).unwrap();
+        assert!(held.is_finite());
+        assert!(
+            (held - before).abs() < 1.0,
+            "hold torque moves rate limited"
+        );
+        assert_eq!(m.get_real(Vr::Time as u32), Ok(0.001), "time stays");
+        m.set_real(Vr::Dq4 as u32, 0.0).unwrap();
+        m.set_integer(Vr::ImpactRepetitions as u32, 0).unwrap();
+        assert!(matches!(
+            m.do_step(0.001, 0.001),
+            Err(ModelError::Discard(_))
+        ));
+        m.set_integer(Vr::ImpactRepetitions as u32, 1).unwrap();
+        m.set_real(Vr::ImpactForce as u32, -1.0).unwrap();
+        assert!(matches!(
+            m.do_step(0.001, 0.001),
+            Err(ModelError::Discard(_))
+        ));
+        m.set_real(Vr::ImpactForce as u32, 20.0).unwrap();
+        m.do_step(0.001, 0.001).unwrap();
+    }
+
+    #[test]
+    fn snapshots_restore_outputs_bit_for_bit_also_through_json() {
+        let mut m = ready();
+        m.set_boolean(Vr::Preconfigure as u32, true).unwrap();
+        m.set_integer(Vr::ImpactRequest as u32, 1).unwrap();
+        for k in 0..20 {
+            m.do_step(k as f64 * 0.001, 0.001).unwrap();
+        }
+        let snap = m.snapshot();
+        let json = snap.to_json().unwrap();
+        assert_eq!(ModelSnapshot::from_json(&json).unwrap(), snap);
+        let run = |m: &mut Model| {
+            for k in 20..40 {
+                m.do_step(k as f64 * 0.001, 0.001).unwrap();
+            }
+            outputs_bits(m)
+        };
+        let reference = run(&mut m);
+        m.restore(&snap).unwrap();
+        assert_eq!(run(&mut m), reference);
+        let mut fresh = Model::new();
+        fresh
+            .restore(&ModelSnapshot::from_json(&json).unwrap())
+            .unwrap();
+        assert_eq!(run(&mut fresh), reference);
+    }
+
+    #[test]
+    fn the_untouched_controller_state_round_trips() {
+        let m = ready();
+        let snap = m.snapshot();
+        assert!(snap.controller.is_some());
+        let back = ModelSnapshot::from_json(&snap.to_json().unwrap()).unwrap();
+        assert_eq!(back, snap);
+        assert!(ModelSnapshot::from_json(b"{}").is_err());
+        assert!(ModelSnapshot::from_json(b"not json").is_err());
+    }
+}

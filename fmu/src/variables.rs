@@ -1,0 +1,925 @@
+//! The ONE variable table of the FMU (DESIGN.md, "One variable table"; STYLE.md item 12).
+//!
+//! [`VARIABLES`] lists every variable once: name, value reference, causality, variability,
+//! initial, type and start, unit and description. [`model_description_fmi2`] derives the FMI 2.0
+//! `modelDescription.xml` from it, and the model's get/set dispatch (`model.rs`) matches
+//! exhaustively on [`Vr`], so a variable cannot exist in one and not the other (the tests check
+//! both directions).
+//!
+//! Value references are the row indices of [`VARIABLES`]: `VARIABLES[vr].vr as u32 == vr`.
+
+use std::fmt::Write as _;
+
+/// Value references. `#[repr(u32)]`: the discriminant is the FMI value reference.
+#[allow(missing_docs)] // each variant is documented by its row in VARIABLES
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[repr(u32)]
+pub enum Vr {
+    Time = 0,
+    // Inputs.
+    Q1,
+    Q2,
+    Q3,
+    Q4,
+    Q5,
+    Q6,
+    Q7,
+    Dq1,
+    Dq2,
+    Dq3,
+    Dq4,
+    Dq5,
+    Dq6,
+    Dq7,
+    ImpactPosition1,
+    ImpactPosition2,
+    ImpactPosition3,
+    ImpactNormal1,
+    ImpactNormal2,
+    ImpactNormal3,
+    ImpactForce,
+    ImpactRequest,
+    ImpactRepetitions,
+    Preconfigure,
+    // Outputs.
+    Tau1,
+    Tau2,
+    Tau3,
+    Tau4,
+    Tau5,
+    Tau6,
+    Tau7,
+    QStar1,
+    QStar2,
+    QStar3,
+    QStar4,
+    QStar5,
+    QStar6,
+    QStar7,
+    DqStar1,
+    DqStar2,
+    DqStar3,
+    DqStar4,
+    DqStar5,
+    DqStar6,
+    DqStar7,
+    ToolPosition1,
+    ToolPosition2,
+    ToolPosition3,
+    W,
+    PredictedImpulse,
+    Phase,
+    HqpStatus1,
+    HqpStatus2,
+    // Parameters.
+    ControlPeriod,
+    Gains,
+    Alpha,
+    Beta,
+    RampTime,
+    Restitution,
+    EffectiveDuration,
+    PayloadMass,
+    PayloadCom1,
+    PayloadCom2,
+    PayloadCom3,
+}
+
+/// Number of value references (`0..COUNT` are all valid).
+pub const COUNT: u32 = Vr::PayloadCom3 as u32 + 1;
+
+impl Vr {
+    /// The value reference as FMI passes it, or `None` if no variable has it.
+    pub fn from_u32(vr: u32) -> Option<Vr> {
+        VARIABLES
+            .get(vr as usize)
+            .map(|v| v.vr)
+            .filter(|v| *v as u32 == vr)
+    }
+
+    /// Index of `self` in the array variable starting at `first` (`Q3.offset(Q1) == 2`).
+    pub fn offset(self, first: Vr) -> usize {
+        (self as u32 - first as u32) as usize
+    }
+
+    /// Its row in [`VARIABLES`].
+    pub fn variable(self) -> &'static Variable {
+        &VARIABLES[self as usize]
+    }
+}
+
+/// FMI causality.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    /// Set before initialization, fixed afterwards.
+    Parameter,
+    /// Set by the importer between steps.
+    Input,
+    /// Computed by the FMU.
+    Output,
+    /// Time.
+    Independent,
+}
+
+/// FMI variability.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variability {
+    /// Fixed after initialization.
+    Fixed,
+    /// Changes only at communication points (Integer/Boolean).
+    Discrete,
+    /// May change continuously.
+    Continuous,
+}
+
+/// FMI `initial`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Initial {
+    /// The start value is used.
+    Exact,
+    /// Computed by the FMU during initialization.
+    Calculated,
+}
+
+/// The FMI type and start value of a variable.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Kind {
+    /// `Real`, with its start value (if any).
+    Real(Option<f64>),
+    /// `Integer`.
+    Integer(Option<i32>),
+    /// `Boolean`.
+    Boolean(Option<bool>),
+}
+
+impl Kind {
+    /// The FMI element name (`Real`, `Integer`, `Boolean`).
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            Kind::Real(_) => "Real",
+            Kind::Integer(_) => "Integer",
+            Kind::Boolean(_) => "Boolean",
+        }
+    }
+}
+
+/// One row of the variable table.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Variable {
+    /// FMI name (structured naming convention).
+    pub name: &'static str,
+    /// Value reference.
+    pub vr: Vr,
+    /// Causality.
+    pub causality: Causality,
+    /// Variability.
+    pub variability: Variability,
+    /// `initial`, where FMI 2 allows one.
+    pub initial: Option<Initial>,
+    /// Type and start value.
+    pub kind: Kind,
+    /// Unit (declared in `UnitDefinitions`).
+    pub unit: Option<&'static str>,
+    /// Description.
+    pub description: &'static str,
+}
+
+/// The Panda's "ready" pose, the start value of `q` (inside every joint's limits).
+pub const READY_POSE: [f64; 7] = [
+    0.0,
+    -std::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+];
+
+const fn input(
+    name: &'static str,
+    vr: Vr,
+    start: f64,
+    unit: Option<&'static str>,
+    description: &'static str,
+) -> Variable {
+    Variable {
+        name,
+        vr,
+        causality: Causality::Input,
+        variability: Variability::Continuous,
+        initial: None,
+        kind: Kind::Real(Some(start)),
+        unit,
+        description,
+    }
+}
+
+const fn discrete_input(
+    name: &'static str,
+    vr: Vr,
+    kind: Kind,
+    description: &'static str,
+) -> Variable {
+    Variable {
+        name,
+        vr,
+        causality: Causality::Input,
+        variability: Variability::Discrete,
+        initial: None,
+        kind,
+        unit: None,
+        description,
+    }
+}
+
+const fn output(
+    name: &'static str,
+    vr: Vr,
+    unit: Option<&'static str>,
+    description: &'static str,
+) -> Variable {
+    Variable {
+        name,
+        vr,
+        causality: Causality::Output,
+        variability: Variability::Continuous,
+        initial: Some(Initial::Calculated),
+        kind: Kind::Real(None),
+        unit,
+        description,
+    }
+}
+
+const fn integer_output(name: &'static str, vr: Vr, description: &'static str) -> Variable {
+    Variable {
+        name,
+        vr,
+        causality: Causality::Output,
+        variability: Variability::Discrete,
+        initial: Some(Initial::Calculated),
+        kind: Kind::Integer(None),
+        unit: None,
+        description,
+    }
+}
+
+const fn parameter(
+    name: &'static str,
+    vr: Vr,
+    kind: Kind,
+    unit: Option<&'static str>,
+    description: &'static str,
+) -> Variable {
+    Variable {
+        name,
+        vr,
+        causality: Causality::Parameter,
+        variability: Variability::Fixed,
+        initial: Some(Initial::Exact),
+        kind,
+        unit,
+        description,
+    }
+}
+
+const RAD: Option<&str> = Some("rad");
+const RAD_S: Option<&str> = Some("rad/s");
+const M: Option<&str> = Some("m");
+const NM: Option<&str> = Some("N.m");
+const S: Option<&str> = Some("s");
+
+/// Every variable, indexed by value reference. Parameter start values are the core
+/// [`preimpact::control::Scenario`] defaults (a test checks this).
+pub const VARIABLES: &[Variable] = &[
+    Variable {
+        name: "time",
+        vr: Vr::Time,
+        causality: Causality::Independent,
+        variability: Variability::Continuous,
+        initial: None,
+        kind: Kind::Real(None),
+        unit: S,
+        description: "Simulation time",
+    },
+    input(
+        "q[1]",
+        Vr::Q1,
+        READY_POSE[0],
+        RAD,
+        "Measured joint position 1",
+    ),
+    input(
+        "q[2]",
+        Vr::Q2,
+        READY_POSE[1],
+        RAD,
+        "Measured joint position 2",
+    ),
+    input(
+        "q[3]",
+        Vr::Q3,
+        READY_POSE[2],
+        RAD,
+        "Measured joint position 3",
+    ),
+    input(
+        "q[4]",
+        Vr::Q4,
+        READY_POSE[3],
+        RAD,
+        "Measured joint position 4",
+    ),
+    input(
+        "q[5]",
+        Vr::Q5,
+        READY_POSE[4],
+        RAD,
+        "Measured joint position 5",
+    ),
+    input(
+        "q[6]",
+        Vr::Q6,
+        READY_POSE[5],
+        RAD,
+        "Measured joint position 6",
+    ),
+    input(
+        "q[7]",
+        Vr::Q7,
+        READY_POSE[6],
+        RAD,
+        "Measured joint position 7",
+    ),
+    input("dq[1]", Vr::Dq1, 0.0, RAD_S, "Measured joint velocity 1"),
+    input("dq[2]", Vr::Dq2, 0.0, RAD_S, "Measured joint velocity 2"),
+    input("dq[3]", Vr::Dq3, 0.0, RAD_S, "Measured joint velocity 3"),
+    input("dq[4]", Vr::Dq4, 0.0, RAD_S, "Measured joint velocity 4"),
+    input("dq[5]", Vr::Dq5, 0.0, RAD_S, "Measured joint velocity 5"),
+    input("dq[6]", Vr::Dq6, 0.0, RAD_S, "Measured joint velocity 6"),
+    input("dq[7]", Vr::Dq7, 0.0, RAD_S, "Measured joint velocity 7"),
+    input(
+        "impact.position[1]",
+        Vr::ImpactPosition1,
+        0.5,
+        M,
+        "Impact point x, world frame",
+    ),
+    input(
+        "impact.position[2]",
+        Vr::ImpactPosition2,
+        0.0,
+        M,
+        "Impact point y, world frame",
+    ),
+    input(
+        "impact.position[3]",
+        Vr::ImpactPosition3,
+        0.0,
+        M,
+        "Impact point z, world frame",
+    ),
+    input(
+        "impact.normal[1]",
+        Vr::ImpactNormal1,
+        0.0,
+        None,
+        "Outward surface normal x (normalised internally)",
+    ),
+    input(
+        "impact.normal[2]",
+        Vr::ImpactNormal2,
+        0.0,
+        None,
+        "Outward surface normal y",
+    ),
+    input(
+        "impact.normal[3]",
+        Vr::ImpactNormal3,
+        1.0,
+        None,
+        "Outward surface normal z",
+    ),
+    input(
+        "impact.force",
+        Vr::ImpactForce,
+        20.0,
+        Some("N"),
+        "Desired peak impact force (>= 0)",
+    ),
+    discrete_input(
+        "impact.request",
+        Vr::ImpactRequest,
+        Kind::Integer(Some(0)),
+        "Request counter (>= 0): each change requests one impact sequence",
+    ),
+    discrete_input(
+        "impact.repetitions",
+        Vr::ImpactRepetitions,
+        Kind::Integer(Some(1)),
+        "Impacts per request (>= 1)",
+    ),
+    discrete_input(
+        "preconfigure",
+        Vr::Preconfigure,
+        Kind::Boolean(Some(false)),
+        "Pre-impact reconfiguration on/off",
+    ),
+    output("tau[1]", Vr::Tau1, NM, "Joint torque command 1"),
+    output("tau[2]", Vr::Tau2, NM, "Joint torque command 2"),
+    output("tau[3]", Vr::Tau3, NM, "Joint torque command 3"),
+    output("tau[4]", Vr::Tau4, NM, "Joint torque command 4"),
+    output("tau[5]", Vr::Tau5, NM, "Joint torque command 5"),
+    output("tau[6]", Vr::Tau6, NM, "Joint torque command 6"),
+    output("tau[7]", Vr::Tau7, NM, "Joint torque command 7"),
+    output("q_star[1]", Vr::QStar1, RAD, "Reference joint position 1"),
+    output("q_star[2]", Vr::QStar2, RAD, "Reference joint position 2"),
+    output("q_star[3]", Vr::QStar3, RAD, "Reference joint position 3"),
+    output("q_star[4]", Vr::QStar4, RAD, "Reference joint position 4"),
+    output("q_star[5]", Vr::QStar5, RAD, "Reference joint position 5"),
+    output("q_star[6]", Vr::QStar6, RAD, "Reference joint position 6"),
+    output("q_star[7]", Vr::QStar7, RAD, "Reference joint position 7"),
+    output("dq_star[1]", Vr::DqStar1, RAD_S, "HQP joint velocity 1"),
+    output("dq_star[2]", Vr::DqStar2, RAD_S, "HQP joint velocity 2"),
+    output("dq_star[3]", Vr::DqStar3, RAD_S, "HQP joint velocity 3"),
+    output("dq_star[4]", Vr::DqStar4, RAD_S, "HQP joint velocity 4"),
+    output("dq_star[5]", Vr::DqStar5, RAD_S, "HQP joint velocity 5"),
+    output("dq_star[6]", Vr::DqStar6, RAD_S, "HQP joint velocity 6"),
+    output("dq_star[7]", Vr::DqStar7, RAD_S, "HQP joint velocity 7"),
+    output(
+        "tool.position[1]",
+        Vr::ToolPosition1,
+        M,
+        "Measured tool position x, world frame",
+    ),
+    output(
+        "tool.position[2]",
+        Vr::ToolPosition2,
+        M,
+        "Measured tool position y, world frame",
+    ),
+    output(
+        "tool.position[3]",
+        Vr::ToolPosition3,
+        M,
+        "Measured tool position z, world frame",
+    ),
+    output(
+        "w",
+        Vr::W,
+        None,
+        "Dynamic impact measure w(q*) (eq. 12), unnormalised",
+    ),
+    output(
+        "predicted_impulse",
+        Vr::PredictedImpulse,
+        Some("N.s"),
+        "Impulse eq. 10 predicts for the current impact",
+    ),
+    integer_output(
+        "phase",
+        Vr::Phase,
+        "Planner phase: 0 hold, 1 to pre-impact, 2 dwell, 3 approach, 4 press, 5 retreat",
+    ),
+    integer_output(
+        "hqp_status[1]",
+        Vr::HqpStatus1,
+        "HQP level 1 status: 0 optimal, 1 infeasible, 2 iteration limit, 3 numerical error",
+    ),
+    integer_output(
+        "hqp_status[2]",
+        Vr::HqpStatus2,
+        "HQP level 2 status (codes as hqp_status[1])",
+    ),
+    parameter(
+        "control_period",
+        Vr::ControlPeriod,
+        Kind::Real(Some(0.001)),
+        S,
+        "Control period; the communication step must be a multiple of it",
+    ),
+    parameter(
+        "gains",
+        Vr::Gains,
+        Kind::Integer(Some(1)),
+        None,
+        "Impedance gains of eq. 5: 0 paper (Kp = 10, Kd = 2), 1 precise (Franka's)",
+    ),
+    parameter(
+        "alpha",
+        Vr::Alpha,
+        Kind::Real(Some(1.0)),
+        None,
+        "Weight alpha of the mid-range task (eq. 17)",
+    ),
+    parameter(
+        "beta",
+        Vr::Beta,
+        Kind::Real(Some(0.7)),
+        None,
+        "Weight beta of the impact-measure task (eq. 16) when active",
+    ),
+    parameter(
+        "ramp_time",
+        Vr::RampTime,
+        Kind::Real(Some(1.0)),
+        S,
+        "Duration of the smoothstep ramp of beta",
+    ),
+    parameter(
+        "restitution",
+        Vr::Restitution,
+        Kind::Real(Some(0.22)),
+        None,
+        "Restitution coefficient e of the surface (0..1)",
+    ),
+    parameter(
+        "effective_duration",
+        Vr::EffectiveDuration,
+        Kind::Real(Some(0.01)),
+        S,
+        "Effective contact duration: impulse / peak force",
+    ),
+    parameter(
+        "payload.mass",
+        Vr::PayloadMass,
+        Kind::Real(Some(0.0)),
+        Some("kg"),
+        "Payload mass held by the tool frame (0: none)",
+    ),
+    parameter(
+        "payload.com[1]",
+        Vr::PayloadCom1,
+        Kind::Real(Some(0.0)),
+        M,
+        "Payload centre of mass x, tool frame",
+    ),
+    parameter(
+        "payload.com[2]",
+        Vr::PayloadCom2,
+        Kind::Real(Some(0.0)),
+        M,
+        "Payload centre of mass y, tool frame",
+    ),
+    parameter(
+        "payload.com[3]",
+        Vr::PayloadCom3,
+        Kind::Real(Some(0.0)),
+        M,
+        "Payload centre of mass z, tool frame",
+    ),
+];
+
+/// SI base-unit exponents (kg, m, s, rad) of every unit the table uses.
+const UNITS: &[(&str, [i32; 4])] = &[
+    ("rad", [0, 0, 0, 1]),
+    ("rad/s", [0, 0, -1, 1]),
+    ("m", [0, 1, 0, 0]),
+    ("N", [1, 1, -2, 0]),
+    ("N.m", [1, 2, -2, 0]),
+    ("N.s", [1, 1, -1, 0]),
+    ("s", [0, 0, 1, 0]),
+    ("kg", [1, 0, 0, 0]),
+];
+
+fn escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+fn fnv1a(seed: u64, bytes: &[u8]) -> u64 {
+    bytes.iter().fold(seed, |h, b| {
+        (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+/// The GUID: a 128-bit FNV-1a hash of every row of the table (and the model identifier), so
+/// any change of a variable changes it and a stale `modelDescription.xml` is rejected.
+pub fn guid() -> String {
+    let mut text = String::from(crate::MODEL_IDENTIFIER);
+    for v in VARIABLES {
+        let _ = writeln!(text, "{v:?}");
+    }
+    let a = fnv1a(0xcbf2_9ce4_8422_2325, text.as_bytes());
+    let b = fnv1a(0x6c62_272e_07bb_0142, text.as_bytes());
+    format!(
+        "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
+        a >> 32,
+        (a >> 16) & 0xffff,
+        a & 0xffff,
+        b >> 48,
+        b & 0xffff_ffff_ffff
+    )
+}
+
+/// The FMI 2.0 Co-Simulation `modelDescription.xml`. `generation_date_and_time` must be ISO 8601
+/// UTC (`2026-01-01T00:00:00Z`); it is an argument so that the output is deterministic.
+pub fn model_description_fmi2(generation_date_and_time: &str) -> String {
+    let mut x = String::new();
+    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
+    let _ = writeln!(
+        x,
+        r#"<fmiModelDescription fmiVersion="2.0" modelName="{id}" guid="{guid}" description="The preimpact controller: HQP pre-impact reconfiguration and joint impedance torque control of a Franka Panda" generationTool="preimpact-fmu {ver}" generationDateAndTime="{date}" variableNamingConvention="structured" numberOfEventIndicators="0">"#,
+        id = crate::MODEL_IDENTIFIER,
+        guid = guid(),
+        ver = env!("CARGO_PKG_VERSION"),
+        date = escape(generation_date_and_time),
+    );
+    let _ = writeln!(
+        x,
+        r#"  <CoSimulation modelIdentifier="{}" canHandleVariableCommunicationStepSize="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true"/>"#,
+        crate::MODEL_IDENTIFIER
+    );
+    x.push_str("  <UnitDefinitions>\n");
+    for (name, [kg, m, s, rad]) in UNITS {
+        if !VARIABLES.iter().any(|v| v.unit == Some(name)) {
+            continue;
+        }
+        let mut base = String::new();
+        for (sym, e) in [("kg", kg), ("m", m), ("s", s), ("rad", rad)] {
+            if *e != 0 {
+                let _ = write!(base, r#" {sym}="{e}""#);
+            }
+        }
+        let _ = writeln!(
+            x,
+            r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
+            escape(name)
+        );
+    }
+    x.push_str("  </UnitDefinitions>\n");
+    x.push_str("  <LogCategories>\n    <Category name=\"logStatusError\" description=\"Errors and discarded steps\"/>\n    <Category name=\"logEvents\" description=\"Lifecycle events\"/>\n  </LogCategories>\n");
+    x.push_str("  <DefaultExperiment startTime=\"0\" stopTime=\"1\" stepSize=\"0.001\"/>\n");
+    x.push_str("  <ModelVariables>\n");
+    for (i, v) in VARIABLES.iter().enumerate() {
+        let causality = match v.causality {
+            Causality::Parameter => "parameter",
+            Causality::Input => "input",
+            Causality::Output => "output",
+            Causality::Independent => "independent",
+        };
+        let variability = match v.variability {
+            Variability::Fixed => "fixed",
+            Variability::Discrete => "discrete",
+            Variability::Continuous => "continuous",
+        };
+        let _ = write!(
+            x,
+            "    <!-- {} -->\n    <ScalarVariable name=\"{}\" valueReference=\"{}\" causality=\"{causality}\" variability=\"{variability}\"",
+            i + 1,
+            escape(v.name),
+            v.vr as u32
+        );
+        match v.initial {
+            Some(Initial::Exact) => x.push_str(" initial=\"exact\""),
+            Some(Initial::Calculated) => x.push_str(" initial=\"calculated\""),
+            None => {}
+        }
+        let _ = write!(
+            x,
+            " description=\"{}\">\n      <{}",
+            escape(v.description),
+            v.kind.type_name()
+        );
+        if let Some(u) = v.unit {
+            let _ = write!(x, " unit=\"{}\"", escape(u));
+        }
+        match v.kind {
+            Kind::Real(Some(s)) => {
+                let _ = write!(x, " start=\"{s:?}\"");
+            }
+            Kind::Integer(Some(s)) => {
+                let _ = write!(x, " start=\"{s}\"");
+            }
+            Kind::Boolean(Some(s)) => {
+                let _ = write!(x, " start=\"{s}\"");
+            }
+            _ => {}
+        }
+        x.push_str("/>\n    </ScalarVariable>\n");
+    }
+    x.push_str("  </ModelVariables>\n  <ModelStructure>\n    <Outputs>\n");
+    // The controller is sampled: outputs change only in fmi2DoStep, never directly with an
+    // input, so they have no direct dependencies.
+    for (i, v) in VARIABLES.iter().enumerate() {
+        if v.causality == Causality::Output {
+            let _ = writeln!(x, r#"      <Unknown index="{}" dependencies=""/>"#, i + 1);
+        }
+    }
+    x.push_str("    </Outputs>\n    <InitialUnknowns>\n");
+    for (i, v) in VARIABLES.iter().enumerate() {
+        if v.causality == Causality::Output {
+            let _ = writeln!(x, r#"      <Unknown index="{}"/>"#, i + 1);
+        }
+    }
+    x.push_str("    </InitialUnknowns>\n  </ModelStructure>\n</fmiModelDescription>\n");
+    x
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use quick_xml::events::Event;
+    use std::collections::HashSet;
+
+    /// (valueReference, type element, name) of every ScalarVariable of the XML, checking that
+    /// the document is well formed on the way.
+    pub(crate) fn parse_variables(xml: &str) -> Vec<(u32, String, String)> {
+        let mut reader = quick_xml::Reader::from_str(xml);
+        let mut out = Vec::new();
+        let mut current: Option<(u32, String)> = None;
+        let mut depth = 0i32;
+        loop {
+            let event = reader.read_event().expect("well-formed XML");
+            match &event {
+                Event::Start(_) => depth += 1,
+                Event::End(_) => depth -= 1,
+                Event::Eof => break,
+                _ => {}
+            }
+            let (Event::Start(e) | Event::Empty(e)) = &event else {
+                continue;
+            };
+            match e.name().as_ref() {
+                b"ScalarVariable" => {
+                    let mut vr = None;
+                    let mut name = None;
+                    for a in e.attributes() {
+                        let a = a.expect("attribute");
+                        let val = a.unescape_value().expect("value").into_owned();
+                        match a.key.as_ref() {
+                            b"valueReference" => vr = Some(val.parse().expect("vr")),
+                            b"name" => name = Some(val),
+                            _ => {}
+                        }
+                    }
+                    current = Some((vr.expect("vr attribute"), name.expect("name attribute")));
+                }
+                ty @ (b"Real" | b"Integer" | b"Boolean" | b"String") => {
+                    let (vr, name) = current
+                        .take()
+                        .expect("type element inside a ScalarVariable");
+                    out.push((vr, String::from_utf8(ty.to_vec()).expect("utf8"), name));
+                }
+                _ => {}
+            }
+        }
+        assert_eq!(depth, 0, "unbalanced elements");
+        out
+    }
+
+    #[test]
+    fn table_is_indexed_by_value_reference() {
+        assert_eq!(VARIABLES.len() as u32, COUNT);
+        for (i, v) in VARIABLES.iter().enumerate() {
+            assert_eq!(v.vr as usize, i, "row {i} is {}", v.name);
+            assert_eq!(Vr::from_u32(i as u32), Some(v.vr));
+        }
+        assert_eq!(Vr::from_u32(COUNT), None);
+        assert_eq!(Vr::from_u32(u32::MAX), None);
+    }
+
+    #[test]
+    fn names_and_value_references_are_unique() {
+        let names: HashSet<_> = VARIABLES.iter().map(|v| v.name).collect();
+        let vrs: HashSet<_> = VARIABLES.iter().map(|v| v.vr as u32).collect();
+        assert_eq!(names.len(), VARIABLES.len());
+        assert_eq!(vrs.len(), VARIABLES.len());
+    }
+
+    #[test]
+    fn attributes_follow_the_fmi2_rules() {
+        let independent = VARIABLES
+            .iter()
+            .filter(|v| v.causality == Causality::Independent)
+            .count();
+        assert_eq!(independent, 1);
+        for v in VARIABLES {
+            let has_start = !matches!(
+                v.kind,
+                Kind::Real(None) | Kind::Integer(None) | Kind::Boolean(None)
+            );
+            match v.causality {
+                Causality::Input => assert!(has_start && v.initial.is_none(), "{}", v.name),
+                Causality::Parameter => {
+                    assert!(has_start && v.initial == Some(Initial::Exact), "{}", v.name);
+                    assert_eq!(v.variability, Variability::Fixed, "{}", v.name);
+                }
+                Causality::Output => {
+                    assert!(
+                        !has_start && v.initial == Some(Initial::Calculated),
+                        "{}",
+                        v.name
+                    )
+                }
+                Causality::Independent => assert!(!has_start && v.initial.is_none()),
+            }
+            if !matches!(v.kind, Kind::Real(_)) {
+                assert_ne!(v.variability, Variability::Continuous, "{}", v.name);
+                assert!(v.unit.is_none(), "{}", v.name);
+            }
+            if let Some(u) = v.unit {
+                assert!(
+                    UNITS.iter().any(|(n, _)| *n == u),
+                    "unit {u} of {} undeclared",
+                    v.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn parameter_starts_are_the_scenario_defaults() {
+        let s = preimpact::control::Scenario::default();
+        let real = |vr: Vr| match vr.variable().kind {
+            Kind::Real(Some(x)) => x,
+            k => panic!("{vr:?} is {k:?}"),
+        };
+        assert_eq!(real(Vr::ControlPeriod), s.control_period);
+        assert_eq!(real(Vr::Alpha), s.preconfiguration.alpha);
+        assert_eq!(real(Vr::Beta), s.preconfiguration.beta);
+        assert_eq!(real(Vr::RampTime), s.preconfiguration.ramp_time);
+        assert_eq!(real(Vr::Restitution), s.material.restitution);
+        assert_eq!(real(Vr::EffectiveDuration), s.material.effective_duration);
+        assert_eq!(s.payload, None);
+        assert_eq!(s.gains, preimpact::control::GainPreset::Precise);
+        assert_eq!(Vr::Gains.variable().kind, Kind::Integer(Some(1)));
+        assert_eq!(
+            Vr::Preconfigure.variable().kind,
+            Kind::Boolean(Some(s.preconfiguration.active))
+        );
+        let t = preimpact::control::Targets::default();
+        assert_eq!(real(Vr::ImpactForce), t.impact_force);
+        assert_eq!(
+            [
+                real(Vr::ImpactNormal1),
+                real(Vr::ImpactNormal2),
+                real(Vr::ImpactNormal3)
+            ],
+            t.impact_normal
+        );
+    }
+
+    #[test]
+    fn xml_is_well_formed_and_lists_every_variable_once() {
+        let xml = model_description_fmi2("2026-01-01T00:00:00Z");
+        let vars = parse_variables(&xml);
+        assert_eq!(vars.len(), VARIABLES.len());
+        for (vr, ty, name) in &vars {
+            let v = Vr::from_u32(*vr)
+                .expect("vr of the XML is in the table")
+                .variable();
+            assert_eq!(v.name, name);
+            assert_eq!(v.kind.type_name(), ty);
+        }
+        assert!(xml.contains(r#"generationDateAndTime="2026-01-01T00:00:00Z""#));
+        assert!(xml.contains(&format!(r#"guid="{}""#, guid())));
+        assert!(xml.contains(r#"canGetAndSetFMUstate="true" canSerializeFMUstate="true""#));
+        for (name, _) in UNITS {
+            assert!(xml.contains(&format!(r#"<Unit name="{name}">"#)), "{name}");
+        }
+        // Deterministic: the same date gives the same document.
+        assert_eq!(xml, model_description_fmi2("2026-01-01T00:00:00Z"));
+    }
+
+    #[test]
+    fn every_output_is_in_outputs_and_initial_unknowns() {
+        let xml = model_description_fmi2("2026-01-01T00:00:00Z");
+        let outputs = &xml[xml.find("<Outputs>").unwrap()..xml.find("</Outputs>").unwrap()];
+        let initial =
+            &xml[xml.find("<InitialUnknowns>").unwrap()..xml.find("</InitialUnknowns>").unwrap()];
+        let n = VARIABLES
+            .iter()
+            .filter(|v| v.causality == Causality::Output)
+            .count();
+        assert_eq!(outputs.matches("<Unknown ").count(), n);
+        assert_eq!(initial.matches("<Unknown ").count(), n);
+        for (i, v) in VARIABLES.iter().enumerate() {
+            let tag = format!(r#"<Unknown index="{}""#, i + 1);
+            let listed = outputs.contains(&tag) && initial.contains(&tag);
+            assert_eq!(listed, v.causality == Causality::Output, "{}", v.name);
+        }
+    }
+
+    #[test]
+    fn guid_has_the_uuid_shape_and_depends_on_the_table() {
+        let g = guid();
+        assert_eq!(g.len(), 38);
+        let parts: Vec<_> = g
+            .trim_matches(['{', '}'])
+            .split('-')
+            .map(str::len)
+            .collect();
+        assert_eq!(parts, [8, 4, 4, 4, 12]);
+        assert_ne!(fnv1a(1, b"a"), fnv1a(1, b"b"));
+    }
+}

@@ -3,19 +3,13 @@
 //! the RNEA torques of unit accelerations, `compute_mass_and_gravity` equals `crba` followed by
 //! `generalized_gravity`, and repeated calls give bit-identical results.
 
+mod common;
+use common::q_in_limits;
+
 use nalgebra::{DMatrix, DVector};
 use preimpact::algorithm::{compute_mass_and_gravity, crba, generalized_gravity, rnea};
 use preimpact::{sample_models, Data, Model};
 use proptest::prelude::*;
-
-/// Configurations drawn uniformly inside the joint limits of the Panda.
-fn q_in_limits() -> Vec<std::ops::Range<f64>> {
-    sample_models::panda()
-        .joints
-        .iter()
-        .map(|j| j.limits.lower..j.limits.upper)
-        .collect()
-}
 
 fn mass_matrix(model: &Model, data: &mut Data, q: &[f64]) -> DMatrix<f64> {
     crba(model, data, q).expect("valid q");

@@ -3,6 +3,9 @@
 //! placement, J q̇ equals the frame velocity of the velocity pass, `frame_classical_acceleration_bias`
 //! equals d/dt (J(q + t q̇) q̇) at t = 0, and frames fixed to the world have zero Jacobian and bias.
 
+mod common;
+use common::{dq_in_limits, q_in_limits};
+
 use nalgebra::{Matrix3, Matrix6xX, Vector3, Vector6};
 use preimpact::algorithm::{
     forward_kinematics, frame_classical_acceleration_bias, frame_jacobian, frame_placement,
@@ -10,25 +13,6 @@ use preimpact::algorithm::{
 use preimpact::spatial::Se3;
 use preimpact::{sample_models, Data, Error, Model};
 use proptest::prelude::*;
-use std::ops::Range;
-
-/// Configurations drawn uniformly inside the joint limits of the Panda.
-fn q_in_limits() -> Vec<Range<f64>> {
-    sample_models::panda()
-        .joints
-        .iter()
-        .map(|j| j.limits.lower..j.limits.upper)
-        .collect()
-}
-
-/// Velocities drawn uniformly inside the velocity limits.
-fn dq_in_limits() -> Vec<Range<f64>> {
-    sample_models::panda()
-        .joints
-        .iter()
-        .map(|j| -j.limits.velocity..j.limits.velocity)
-        .collect()
-}
 
 fn placement(model: &Model, data: &mut Data, q: &[f64], frame: usize) -> Se3 {
     forward_kinematics(model, data, q).expect("valid q");

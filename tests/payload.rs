@@ -3,20 +3,14 @@
 //! I_c adds J_ωᵀ (R I_c Rᵀ) J_ω; clearing restores M bit for bit, replacing does not accumulate,
 //! and payloads no rigid body can have (or on a frame fixed to the world) are refused.
 
+mod common;
+use common::q_in_limits;
+
 use nalgebra::{DMatrix, DVector, Matrix3, Matrix3xX, Matrix6xX, Vector3};
 use preimpact::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
 use preimpact::{sample_models, Data, Error, Model, Payload};
 use proptest::prelude::*;
 use std::ops::Range;
-
-/// Configurations drawn uniformly inside the joint limits of the Panda.
-fn q_in_limits() -> Vec<Range<f64>> {
-    sample_models::panda()
-        .joints
-        .iter()
-        .map(|j| j.limits.lower..j.limits.upper)
-        .collect()
-}
 
 fn com_range() -> Vec<Range<f64>> {
     vec![-0.2..0.2; 3]

@@ -4,6 +4,9 @@
 //! q̇ᵀ(Ṁ − 2C)q̇ = 0), C q̇ follows from M(q) by Lagrange's equations, and the Cholesky factor of
 //! M solves M x = b (and refuses to before it exists).
 
+mod common;
+use common::{dq_in_limits, q_in_limits};
+
 use nalgebra::DVector;
 use preimpact::algorithm::{
     compute_mass_cholesky, coriolis_torque, crba, generalized_gravity, mass_inverse_mul_mut,
@@ -12,24 +15,6 @@ use preimpact::algorithm::{
 use preimpact::{sample_models, Data, Error, Model};
 use proptest::prelude::*;
 use std::ops::Range;
-
-/// Configurations drawn uniformly inside the joint limits of the Panda.
-fn q_in_limits() -> Vec<Range<f64>> {
-    sample_models::panda()
-        .joints
-        .iter()
-        .map(|j| j.limits.lower..j.limits.upper)
-        .collect()
-}
-
-/// Velocities drawn uniformly inside the velocity limits.
-fn dq_in_limits() -> Vec<Range<f64>> {
-    sample_models::panda()
-        .joints
-        .iter()
-        .map(|j| -j.limits.velocity..j.limits.velocity)
-        .collect()
-}
 
 /// Accelerations of a few rad/s² per joint.
 fn ddq_range() -> Vec<Range<f64>> {

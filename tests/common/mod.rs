@@ -1,7 +1,10 @@
-//! Helpers shared by the CLI integration tests: run the binary, parse its JSON, check its errors.
+//! Helpers shared by the integration tests: run the binary, parse its JSON, check its errors;
+//! draw states inside the Panda's limits.
 #![allow(dead_code)] // reason: each test crate uses its own subset of the helpers
 
+use preimpact::sample_models;
 use serde_json::Value;
+use std::ops::Range;
 use std::process::{Command, Output};
 
 /// Runs the `preimpact` binary in the repository root.
@@ -87,4 +90,22 @@ pub fn assert_close(what: &str, got: &[f64], want: &[f64]) {
             "{what}[{i}]: CLI {g} vs library {w}"
         );
     }
+}
+
+/// Configurations drawn uniformly inside the joint limits of the Panda.
+pub fn q_in_limits() -> Vec<Range<f64>> {
+    sample_models::panda()
+        .joints
+        .iter()
+        .map(|j| j.limits.lower..j.limits.upper)
+        .collect()
+}
+
+/// Velocities drawn uniformly inside the velocity limits.
+pub fn dq_in_limits() -> Vec<Range<f64>> {
+    sample_models::panda()
+        .joints
+        .iter()
+        .map(|j| -j.limits.velocity..j.limits.velocity)
+        .collect()
 }

@@ -267,10 +267,7 @@ impl ClarabelHqp {
 
     /// χ*_k after level k in the last solve.
     pub fn level_solution(&self, level: usize) -> Option<&[f64]> {
-        (level < self.level_rows.len()).then(|| {
-            let n = self.n;
-            &self.carried.chi_star.as_slice()[level * n..(level + 1) * n]
-        })
+        self.carried.level_solution(level)
     }
 
     /// The equalities level `level` was solved under, as for

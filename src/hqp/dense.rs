@@ -184,10 +184,7 @@ impl DenseHqp {
 
     /// χ*_k, the point level k handed to the levels below (eq. 1's `χ*_k`), from the last solve.
     pub fn level_solution(&self, level: usize) -> Option<&[f64]> {
-        (level < self.level_rows.len()).then(|| {
-            let n = self.n;
-            &self.carried.chi_star.as_slice()[level * n..(level + 1) * n]
-        })
+        self.carried.level_solution(level)
     }
 
     /// The row `ℓ_⊥ᵀ` (χ-space) if level `level` carried `ℓ_⊥ᵀχ = ℓ_⊥ᵀχ*_k` because its linear term

@@ -87,6 +87,13 @@ impl Carried {
         }
     }
 
+    /// χ*_k of level `level` (a column of `chi_star`), if there is such a level.
+    pub(crate) fn level_solution(&self, level: usize) -> Option<&[f64]> {
+        let n = self.chi_star.nrows();
+        (level < self.chi_star.ncols())
+            .then(|| &self.chi_star.as_slice()[level * n..(level + 1) * n])
+    }
+
     /// The constraints the levels were solved under: the problem's, or (if `relaxed`) their
     /// least-violation relaxation. Allocates.
     pub(crate) fn effective(&self, problem: &HqpProblem) -> Constraints {

@@ -39,5 +39,11 @@ if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$STAMP" 2>/dev/null)" != "$want" ]; 
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-input -r "$ROOT/requirements.txt"
   echo "$want" > "$STAMP"
 fi
+# The simulator nodes of the bridge (bridge/python), editable, without dependencies (all pinned above).
+if ! "$VENV/bin/python" -c 'import preimpact_nodes' >/dev/null 2>&1; then
+  echo "setup: installing bridge/python (preimpact_nodes) into $VENV"
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-input --no-deps \
+    --no-build-isolation -e "$ROOT/bridge/python"
+fi
 VENV_PY="$VENV/bin/python"
 export VENV_PY

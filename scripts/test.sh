@@ -15,9 +15,9 @@ cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
 
 step "format, lints and types (Python)"
-"$ROOT/.venv/bin/ruff" format --check scripts tests/python
-"$ROOT/.venv/bin/ruff" check scripts tests/python
-"$ROOT/.venv/bin/mypy" scripts tests/python
+"$ROOT/.venv/bin/ruff" format --check scripts tests/python bridge/python
+"$ROOT/.venv/bin/ruff" check scripts tests/python bridge/python
+"$ROOT/.venv/bin/mypy" scripts tests/python bridge/python
 
 step "package the FMUs (target/fmu/PreImpact.fmu, PreImpact-fmi3.fmu)"
 cargo xtask fmu
@@ -31,5 +31,6 @@ else
 fi
 cargo test --workspace --locked --doc
 
-step "Python tests (Pinocchio, MuJoCo, Drake oracles; the FMUs under fmpy, ctypes and MuJoCo)"
-PREIMPACT_BIN="$ROOT/target/debug/preimpact" "$ROOT/.venv/bin/python" -m pytest tests/python -q -p no:cacheprovider
+step "Python tests (Pinocchio, MuJoCo, Drake oracles; the FMUs under fmpy, ctypes and MuJoCo; the bridge and its nodes)"
+PREIMPACT_BIN="$ROOT/target/debug/preimpact" PREIMPACT_BRIDGE_BIN="$ROOT/target/debug/preimpact-bridge" \
+  "$ROOT/.venv/bin/python" -m pytest tests/python -q -p no:cacheprovider

@@ -68,3 +68,15 @@ def unzipdir(fmi_version: int) -> Iterator[Path]:
     with tempfile.TemporaryDirectory(prefix="preimpact-fmu-") as tmp, zipfile.ZipFile(fmu_path(fmi_version)) as z:
         z.extractall(tmp)
         yield Path(tmp)
+
+
+@pytest.fixture
+def procs(tmp_path: Path) -> Iterator[Any]:
+    """Processes a bridge test starts (bridge_support.Procs): killed by PID and reaped when the test ends."""
+    from bridge_support import Procs
+
+    p = Procs(tmp_path)
+    try:
+        yield p
+    finally:
+        p.close()

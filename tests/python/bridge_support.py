@@ -178,7 +178,12 @@ def write_run_file(
     name: str = "run.json",
     **fields: Any,
 ) -> Path:
-    run: dict[str, Any] = {"fmu": str(fmu_path(fmu_version)), "steps": steps, "robots": list(robots)}
+    run: dict[str, Any] = {
+        "fmu": str(fmu_path(fmu_version)),
+        "step_ns": 1_000_000,
+        "steps": steps,
+        "robots": list(robots),
+    }
     run.update(fields)
     path = tmp / name
     path.write_text(json.dumps(run, indent=1))
@@ -325,6 +330,8 @@ class Peer:
     inbox: Inbox = field(init=False)
     token: Any = field(init=False, default=None)
     seq: int = field(init=False, default=0)
+    # The process on the other side, if the test started it: a wait fails at once, with its output, when it died.
+    watch: Proc | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         other = "bridge" if self.side == "sim" else "sim"
@@ -354,6 +361,10 @@ class Peer:
                 continue
             alive = sample.kind == zenoh.SampleKind.PUT
         return alive
+
+    def check_watch(self) -> None:
+        if self.watch is not None and not self.watch.running():
+            pytest.fail(f"{self.watch.name} exited with {self.watch.popen.returncode}\n{self.watch.output()}")
 
     def close(self) -> None:
         self.token.undeclare()
@@ -435,7 +446,8 @@ class FakeSim(Peer):
         while self.state != "running":
             left = deadline - time.monotonic()
             assert left > 0, f"handshake not done within {timeout} s (state {self.state})"
-            msg = self.inbox.get(left)
+            self.check_watch()
+            msg = self.inbox.get(min(left, 0.2))
             if msg is None or not msg[0].endswith("/control"):
                 continue
             req = json.loads(msg[1])

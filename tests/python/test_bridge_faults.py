@@ -40,6 +40,7 @@ def start(procs: Procs, tmp: Path, steps: int, **fields: Any) -> tuple[FakeSim, 
     run = write_run_file(tmp, [{"id": ROBOT}], steps, **fields)
     bridge = procs.start("bridge", bridge_args(run, port))
     sim = FakeSim(open_session(connect=port), ROBOT)
+    sim.watch = bridge
     return sim, bridge
 
 
@@ -178,7 +179,9 @@ def test_bad_command_lines_and_run_files_are_errors(procs: Procs, tmp_path: Path
     unknown = write_run_file(tmp_path, [{"id": ROBOT}], 10, name="unknown.json", colour="red")
     cases["unknown field"] = (bridge_args(unknown, port), "colour")
     missing = tmp_path / "missing.json"
-    missing.write_text(json.dumps({"fmu": str(tmp_path / "nope.fmu"), "steps": 10, "robots": [{"id": ROBOT}]}))
+    missing.write_text(
+        json.dumps({"fmu": str(tmp_path / "nope.fmu"), "step_ns": 10**6, "steps": 10, "robots": [{"id": ROBOT}]})
+    )
     cases["missing FMU"] = (bridge_args(missing, port), "nope.fmu")
     both = write_run_file(tmp_path, [{"id": ROBOT}], 10, name="both.json", duration_s=1.0)
     cases["steps and duration"] = (bridge_args(both, port), "duration_s")

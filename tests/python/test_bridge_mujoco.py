@@ -30,10 +30,16 @@ from bridge_support import (
     wait_for,
     write_run_file,
 )
+from conftest import cli_json
 
 PAYLOAD = {"payload.mass": 0.75, "payload.com[1]": 0.0, "payload.com[2]": 0.0, "payload.com[3]": 0.0}
 # The impact target is where the tool frame is when the rotor's face touches the table.
 TARGET = [0.5, 0.0, TABLE_TOP + ROTOR_OVERHANG]
+
+
+def tool_position(q: list[float]) -> list[float]:
+    position: list[float] = cli_json("model", "--q=" + ",".join(repr(x) for x in q))["position"]
+    return position
 
 
 def robot(rid: str, **fields: Any) -> dict[str, Any]:
@@ -61,7 +67,7 @@ def test_closed_loop_impact_through_the_bridge(procs: Procs, tmp_path: Path) -> 
 
     stats = bridge.stats()["robots"][0]
     assert stats["result"] == "completed" and stats["steps"] == steps, stats
-    assert stats["statuses"]["ok"] == stats["fmu_steps"] == steps - 1, stats
+    assert stats["statuses"]["ok"] == steps and stats["fmu_steps"] == steps - 1, stats  # a status per command
     sim = json.loads(stats_path.read_text())
     assert sim["applied"] == steps and sim["missed"] == 0, sim
     assert sum(sim["discarded"].values()) == 0, sim
@@ -103,9 +109,10 @@ def test_two_robots_served_at_once(procs: Procs, tmp_path: Path) -> None:
     for rid in nodes:
         rows = read_log(tmp_path / f"{rid}.csv")
         assert len(rows) == steps and all(row["source"] == "command" for row in rows)
-        # Holding the ready pose: gravity compensation keeps the arm there.
-        q_end, q_start = floats(rows[-1], "q"), floats(rows[0], "q")
-        assert max(abs(a - b) for a, b in zip(q_end, q_start, strict=True)) < 0.01
+        # Holding: the tool stays where it started (level 2's joint mid-range task may move the elbow in the
+        # null space, so the check is the tool's position by the core's forward kinematics, not q).
+        start, end = (tool_position(floats(rows[i], "q")) for i in (0, -1))
+        assert max(abs(a - b) for a, b in zip(start, end, strict=True)) < 2e-3, (start, end)
 
 
 def test_a_killed_simulator_ends_the_run_within_the_timeout(procs: Procs, tmp_path: Path) -> None:

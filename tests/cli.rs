@@ -364,3 +364,69 @@ fn malformed_recordings_are_errors_naming_the_line() {
     ]);
     assert!(line.contains("missing.csv"), "{line}");
 }
+
+#[test]
+fn replay_dynamics_writes_the_model_torques_per_sample() {
+    let dir = TempDir::new("torques");
+    // q held, q̇ constant: the estimated q̈ is 0, so every row is RNEA(q, q̇, 0) + τ_f(q̇),
+    // which `preimpact model --q --dq --ddq 0` prints as tau_id + friction.
+    let sample = |t: f64| {
+        let mut fields = vec![t.to_string()];
+        fields.extend(Q.iter().map(f64::to_string));
+        fields.extend(DQ.iter().map(f64::to_string));
+        fields.extend(std::iter::repeat_n("0".to_owned(), 7));
+        fields.join(",")
+    };
+    let times = [0.0, 0.001, 0.002, 0.0035, 0.005];
+    let text: Vec<String> = std::iter::once(HEADER.to_owned())
+        .chain(times.iter().map(|t| sample(*t)))
+        .collect();
+    let path = dir.write("rec.csv", &text.join("\n"));
+    let csv = dir.0.join("torques.csv");
+    let csv_arg = csv.to_str().expect("UTF-8 path");
+    let out = run_json(&["replay-dynamics", &path, "--json", "--torques-csv", csv_arg]);
+    assert_eq!(out["samples"], times.len());
+    let written = std::fs::read_to_string(&csv).expect("torques CSV written");
+    let mut lines = written.lines();
+    assert_eq!(
+        lines.next(),
+        Some("t,tau_model1,tau_model2,tau_model3,tau_model4,tau_model5,tau_model6,tau_model7")
+    );
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().expect("a number")).collect())
+        .collect();
+    assert_eq!(rows.len(), times.len(), "one row per sample");
+    let model_out = run_json(&[
+        "model",
+        "--q",
+        &list(&Q),
+        "--dq",
+        &list(&DQ),
+        "--ddq",
+        &list(&[0.0; 7]),
+        "--json",
+    ]);
+    let expected: Vec<f64> = numbers(&model_out["tau_id"])
+        .iter()
+        .zip(numbers(&model_out["friction"]))
+        .map(|(t, f)| t + f)
+        .collect();
+    for (row, t) in rows.iter().zip(times) {
+        assert_eq!(row.len(), 8);
+        assert_eq!(row[0], t);
+        for (i, (got, want)) in row[1..].iter().zip(&expected).enumerate() {
+            assert!(
+                (got - want).abs() <= 1e-6 * (1.0 + want.abs()),
+                "t = {t}: tau_model{} = {got}, model says {want}",
+                i + 1
+            );
+        }
+    }
+    // The residual the RMS reports is measured (0) − τ_model: the RMS equals |τ_model|.
+    for (rms, want) in numbers(&out["rms"]).iter().zip(&expected) {
+        assert!(
+            (rms - want.abs()).abs() <= 1e-6 * (1.0 + want.abs()),
+            "{rms} vs {want}"
+        );
+    }
+}

@@ -42,7 +42,9 @@ fn parse() -> Result<Args, String> {
             "--connect" => args.connect.push(value()?),
             "--id" => args.id = value()?,
             "--reply-bytes" => {
-                args.reply_bytes = value()?.parse().map_err(|e| format!("--reply-bytes: {e}"))?
+                args.reply_bytes = value()?
+                    .parse()
+                    .map_err(|e| format!("--reply-bytes: {e}"))?
             }
             "--max-wall-s" => {
                 let s: f64 = value()?.parse().map_err(|e| format!("--max-wall-s: {e}"))?;
@@ -61,14 +63,22 @@ fn parse() -> Result<Args, String> {
 }
 
 fn run(args: Args) -> Result<u64, String> {
-    let mut config = zenoh::Config::from_file(&args.config).map_err(|e| format!("{}: {e}", args.config))?;
-    for (key, endpoints) in [("listen/endpoints", &args.listen), ("connect/endpoints", &args.connect)] {
+    let mut config =
+        zenoh::Config::from_file(&args.config).map_err(|e| format!("{}: {e}", args.config))?;
+    for (key, endpoints) in [
+        ("listen/endpoints", &args.listen),
+        ("connect/endpoints", &args.connect),
+    ] {
         if !endpoints.is_empty() {
             let json = serde_json::to_string(endpoints).map_err(|e| e.to_string())?;
-            config.insert_json5(key, &json).map_err(|e| format!("{key}: {e}"))?;
+            config
+                .insert_json5(key, &json)
+                .map_err(|e| format!("{key}: {e}"))?;
         }
     }
-    let session = zenoh::open(config).wait().map_err(|e| format!("zenoh: {e}"))?;
+    let session = zenoh::open(config)
+        .wait()
+        .map_err(|e| format!("zenoh: {e}"))?;
     let sub = session
         .declare_subscriber(format!("bench/{}/ping", args.id))
         .wait()
@@ -89,13 +99,21 @@ fn run(args: Args) -> Result<u64, String> {
     let end = Instant::now() + args.max_wall;
     let mut answered = 0u64;
     loop {
-        let Some(sample) = sub.recv_deadline(end).map_err(|e| format!("receive: {e}"))? else {
-            return Err(format!("no ping within --max-wall-s after {answered} answers"));
+        let Some(sample) = sub
+            .recv_deadline(end)
+            .map_err(|e| format!("receive: {e}"))?
+        else {
+            return Err(format!(
+                "no ping within --max-wall-s after {answered} answers"
+            ));
         };
         if sample.payload().is_empty() {
             break;
         }
-        publisher.put(reply.clone()).wait().map_err(|e| format!("put: {e}"))?;
+        publisher
+            .put(reply.clone())
+            .wait()
+            .map_err(|e| format!("put: {e}"))?;
         answered += 1;
     }
     session.close().wait().map_err(|e| format!("close: {e}"))?;

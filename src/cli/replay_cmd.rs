@@ -2,9 +2,13 @@
 
 use super::args::load_model;
 use clap::Args;
-use preimpact::recording::{replay_dynamics, DerivativeSettings, Recording};
-use preimpact::{Data, GazFriction};
-use std::path::PathBuf;
+use preimpact::algorithm::rnea;
+use preimpact::recording::{
+    local_polynomial_derivative, replay_dynamics, DerivativeSettings, Recording,
+};
+use preimpact::{Data, GazFriction, Model};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
 
 /// Arguments of `preimpact replay-dynamics`.
 #[derive(Args, Debug)]
@@ -26,6 +30,10 @@ pub struct ReplayArgs {
     /// Print {"rms": [...], "samples": N}.
     #[arg(long)]
     json: bool,
+    /// Also write τ_model per sample to this CSV: `t,tau_model1..tau_modeln`, one row per
+    /// recording sample (the torques the residual is computed from).
+    #[arg(long, value_name = "PATH")]
+    torques_csv: Option<PathBuf>,
 }
 
 /// Runs `preimpact replay-dynamics`.
@@ -51,6 +59,10 @@ pub fn run(a: ReplayArgs) -> Result<(), Box<dyn std::error::Error>> {
         &rec,
         &settings,
     )?;
+    if let Some(path) = &a.torques_csv {
+        let friction = (!a.no_friction).then_some(&friction);
+        write_torques(&model, &mut data, friction, &rec, &settings, path)?;
+    }
     if a.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -59,5 +71,38 @@ pub fn run(a: ReplayArgs) -> Result<(), Box<dyn std::error::Error>> {
             println!("joint {}: RMS residual {:.4} N·m", i + 1, r);
         }
     }
+    Ok(())
+}
+
+/// Writes `t,tau_model1..n` per sample: `τ_model = RNEA(q, q̇, q̈̂) + τ_f(q̇)`, with q̈̂ and the
+/// friction exactly as [`replay_dynamics`] computes them for its residual.
+fn write_torques(
+    model: &Model,
+    data: &mut Data,
+    friction: Option<&GazFriction>,
+    rec: &Recording,
+    settings: &DerivativeSettings,
+    path: &Path,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let io = |e: std::io::Error| format!("cannot write {}: {e}", path.display());
+    let file = std::fs::File::create(path).map_err(io)?;
+    let mut out = std::io::BufWriter::new(file);
+    let n = model.nv;
+    let header: Vec<String> = (1..=n).map(|i| format!("tau_model{i}")).collect();
+    writeln!(out, "t,{}", header.join(",")).map_err(io)?;
+    let ddq = local_polynomial_derivative(&rec.t, &rec.dq, settings);
+    let mut tau_f = vec![0.0; n];
+    for (((t, q), dq), ddq) in rec.t.iter().zip(&rec.q).zip(&rec.dq).zip(&ddq) {
+        rnea(model, data, q, dq, ddq)?;
+        if let Some(f) = friction {
+            f.torque_into(dq, &mut tau_f)?;
+        }
+        write!(out, "{t}").map_err(io)?;
+        for (tau, f) in data.tau.iter().zip(&tau_f) {
+            write!(out, ",{}", tau + f).map_err(io)?;
+        }
+        writeln!(out).map_err(io)?;
+    }
+    out.flush().map_err(io)?;
     Ok(())
 }

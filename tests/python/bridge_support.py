@@ -343,7 +343,14 @@ class Peer:
         return f"preimpact/{self.robot}/{self.side}/{leaf}"
 
     def put(self, leaf: str, payload: bytes) -> None:
-        self.session.put(self.key(leaf), payload, congestion_control=zenoh.CongestionControl.BLOCK)
+        # Every message at priority RealTime, as PROTOCOL.md asks (order is kept only within a priority).
+        self.session.put(
+            self.key(leaf),
+            payload,
+            priority=zenoh.Priority.REAL_TIME,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            express=leaf in ("state", "command"),
+        )
 
     def put_json(self, leaf: str, obj: dict[str, Any]) -> None:
         self.put(leaf, json.dumps(obj).encode())

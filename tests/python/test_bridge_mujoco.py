@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import signal
 import time
 from pathlib import Path
@@ -33,6 +34,8 @@ from bridge_support import (
 from conftest import cli_json
 
 PAYLOAD = {"payload.mass": 0.75, "payload.com[1]": 0.0, "payload.com[2]": 0.0, "payload.com[3]": 0.0}
+# A progress line of the bridge: `<robot> <k>/<steps> t=<s> s rtf=<x>` (bridge/README.md).
+PROGRESS = re.compile(r"^\S+ [1-9]\d*/\d+ t=", re.M)
 # The impact target is where the tool frame is when the rotor's face touches the table.
 TARGET = [0.5, 0.0, TABLE_TOP + ROTOR_OVERHANG]
 
@@ -48,7 +51,11 @@ def robot(rid: str, **fields: Any) -> dict[str, Any]:
 
 def started(bridge: Proc, timeout: float = 60.0) -> None:
     """Waits until the bridge reports progress of a running loop (its first progress line)."""
-    wait_for(lambda: "k=" in bridge.err() or not bridge.running(), timeout, f"the bridge's progress\n{bridge.output()}")
+    wait_for(
+        lambda: PROGRESS.search(bridge.err()) is not None or not bridge.running(),
+        timeout,
+        f"the bridge's progress\n{bridge.output()}",
+    )
     assert bridge.running(), bridge.output()
 
 

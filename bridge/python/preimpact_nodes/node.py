@@ -271,8 +271,13 @@ class Node:
             priority=zenoh.Priority.REAL_TIME,
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
-        self._reply_pub = s.declare_publisher(keys.sim_reply, congestion_control=zenoh.CongestionControl.BLOCK)
-        self._event_pub = s.declare_publisher(keys.sim_event, congestion_control=zenoh.CongestionControl.BLOCK)
+        # Replies and events at the states' priority: zenoh keeps order only within a priority (PROTOCOL.md).
+        self._reply_pub = s.declare_publisher(
+            keys.sim_reply, priority=zenoh.Priority.REAL_TIME, congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._event_pub = s.declare_publisher(
+            keys.sim_event, priority=zenoh.Priority.REAL_TIME, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self._token = s.liveliness().declare_token(keys.sim_alive)
 
     def close(self) -> None:

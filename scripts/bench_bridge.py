@@ -5,10 +5,13 @@ within a run mean much):
 
 1. the per-message codec cost in Python: the fixed binary layout of bridge/PROTOCOL.md (`struct`) against
    JSON of the same fields;
-2. for each zenoh configuration variant: the plain zenoh ping-pong Python → Rust → Python of the same
-   payload sizes (176-byte state, 96-byte command; `bridge/examples/pong.rs`) and the lock-step round trip
-   the MuJoCo node measures through `preimpact-bridge run` with PreImpact.fmu (state published → command
-   received), p50/p99/max; the bridge's added cost is their ratio. Variants are interleaved `--repeat` times;
+2. for each zenoh configuration variant, four round trips Python → Rust → Python of the same payload sizes
+   (176-byte state, 96-byte command): the plain zenoh ping-pong (`bridge/examples/pong.rs`); the same with
+   the pinger spinning between pings as long as MuJoCo's physics takes per period ("ping+work": idle
+   threads wake up slower, which the lock-step loop pays too); `preimpact-bridge echo` (the protocol, no
+   FMU) and `preimpact-bridge run` with PreImpact.fmu against the MuJoCo node (state published → command
+   received, measured by the node). The bridge's added cost is bridge / ping+work. Variants are
+   interleaved `--repeat` times;
 3. the closed loop MuJoCo (1 kHz control, 0.1 ms physics) through the bridge: its real-time factor.
 """
 
@@ -31,6 +34,9 @@ from typing import Any
 
 import numpy as np
 import zenoh
+
+from preimpact_nodes.launch import run_loop, summary
+from preimpact_nodes.mujoco_node import ROTOR_OVERHANG, TABLE_TOP
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "bridge" / "config" / "zenoh-loopback.json5"
@@ -130,7 +136,9 @@ class Child:
                 self.popen.wait(10)
 
 
-def ping_pong(pong_bin: Path, config: Path, env: dict[str, str], n: int) -> dict[str, float]:
+def ping_pong(pong_bin: Path, config: Path, env: dict[str, str], n: int, work_us: float = 0.0) -> dict[str, float]:
+    """Round trips of a plain ping-pong; with `work_us`, the pinger spins that long between pings, as the
+    MuJoCo node's physics does between a command and the next state (idle threads wake up slower)."""
     port = free_port()
     full_env = {**os.environ, **env}
     args = [str(pong_bin), "--zenoh-config", str(config), "--listen", f"tcp/127.0.0.1:{port}"]
@@ -161,8 +169,11 @@ def ping_pong(pong_bin: Path, config: Path, env: dict[str, str], n: int) -> dict
                 t0 = time.perf_counter()
                 pub.put(payload)
                 inbox.get(timeout=5.0)
+                t1 = time.perf_counter()
                 if i >= 200:  # warm-up
-                    samples.append((time.perf_counter() - t0) * 1e6)
+                    samples.append((t1 - t0) * 1e6)
+                while time.perf_counter() - t1 < work_us * 1e-6:
+                    pass
             pub.put(b"")
             sub.undeclare()
             live.undeclare()
@@ -177,35 +188,46 @@ def lock_step(
     bridge_bin: Path, config: Path, env: dict[str, str], steps: int, tmp: Path, impact: bool = False
 ) -> dict[str, Any]:
     """One run of the bridge (PreImpact.fmu) against the MuJoCo node; returns the node's statistics."""
-    port = free_port()
-    full_env = {**os.environ, **env}
-    robot: dict[str, Any] = {"id": "bench0", "parameters": {}}
+    robot: dict[str, Any] = {"id": "bench0", "parameters": {"payload.mass": 0.75}}
     if impact:
-        robot["impacts"] = [{"t": 0.5, "position": [0.5, 0.0, 0.1], "force": 20.0}]
-    run = {"fmu": str(FMU), "steps": steps, "robots": [robot]}
+        target = [0.5, 0.0, TABLE_TOP + ROTOR_OVERHANG]
+        robot["impacts"] = [{"t": 0.5, "position": target, "force": 20.0}]
+    run = {"fmu": str(FMU), "step_ns": 1_000_000, "steps": steps, "robots": [robot]}
     run_file = tmp / "bench-run.json"
     run_file.write_text(json.dumps(run))
-    stats_file = tmp / "bench-node.json"
-    bridge = Child(
+    result = run_loop(run_file, "mujoco_node", tmp / "loop", bridge=bridge_bin, zenoh_config=config, env=env)
+    if not result.ok:
+        log = (tmp / "loop" / "bench0.log").read_text(errors="replace")
+        raise RuntimeError(f"lock-step run failed: {summary(result)}\n{log}")
+    stats: dict[str, Any] = result.node_stats["bench0"]
+    stats["wall_s_with_startup"] = result.wall_s
+    return stats
+
+
+def lock_step_echo(bridge_bin: Path, config: Path, env: dict[str, str], steps: int, tmp: Path) -> dict[str, Any]:
+    """`preimpact-bridge echo` (the protocol, zero torques, no FMU) against the MuJoCo node."""
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    full_env = {**os.environ, **env}
+    echo = Child(
         subprocess.Popen(
-            [str(bridge_bin), "run", "--run-file", str(run_file), "--zenoh-config", str(config)]
-            + ["--listen", f"tcp/127.0.0.1:{port}", "--quiet"],
+            [str(bridge_bin), "echo", "--robot", "bench0", "--steps", str(steps), "--zenoh-config", str(config)]
+            + ["--listen", endpoint, "--quiet"],
             env=full_env,
             stdout=subprocess.DEVNULL,
             stderr=subprocess.DEVNULL,
         )
     )
-    node_args = [sys.executable, "-m", "preimpact_nodes.mujoco_node", "--robot", "bench0"]
-    node_args += ["--connect", f"tcp/127.0.0.1:{port}", "--zenoh-config", str(config), "--runs", "1"]
-    node_args += ["--max-wall-s", "600", "--stats-json", str(stats_file)]
-    t0 = time.perf_counter()
-    node = subprocess.run(node_args, env=full_env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, check=False)
-    wall = time.perf_counter() - t0
-    code = bridge.popen.wait(60)
-    if node.returncode != 0 or code != 0:
-        raise RuntimeError(f"lock-step run failed: node {node.returncode}, bridge {code}: {node.stderr.decode()}")
+    stats_file = tmp / "echo-node.json"
+    try:
+        args = [sys.executable, "-m", "preimpact_nodes.mujoco_node", "--robot", "bench0", "--connect", endpoint]
+        args += ["--zenoh-config", str(config), "--runs", "1", "--max-wall-s", "300", "--quiet"]
+        node = subprocess.run([*args, "--stats-json", str(stats_file)], env=full_env, check=False, timeout=360)
+        if node.returncode != 0 or echo.popen.wait(60) != 0:
+            raise RuntimeError(f"echo run failed: node {node.returncode}, echo {echo.popen.returncode}")
+    finally:
+        echo.stop()
     stats: dict[str, Any] = json.loads(stats_file.read_text())
-    stats["wall_s_with_startup"] = wall
     return stats
 
 
@@ -236,31 +258,37 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="bench-bridge-") as tmpdir:
         tmp = Path(tmpdir)
         configs = {v: variant_config(tmp, v) for v in variants}
-        runs: dict[str, dict[str, list[dict[str, float]]]] = {v: {"ping": [], "bridge": []} for v in variants}
+        kinds = ("ping", "ping_work", "echo", "bridge")
+        runs: dict[str, dict[str, list[dict[str, float]]]] = {v: {k: [] for k in kinds} for v in variants}
+        physics_us: list[float] = []
         for r in range(a.repeat):
             for v in variants:
                 env = VARIANTS[v][1]
+                stats = lock_step(a.bridge, configs[v], env, a.steps, tmp)
+                runs[v]["bridge"].append(stats["rtt_us"])
+                physics_us.append(stats["step_cost_us"]["physics"])
+                runs[v]["echo"].append(lock_step_echo(a.bridge, configs[v], env, a.steps, tmp)["rtt_us"])
                 runs[v]["ping"].append(ping_pong(a.pong, configs[v], env, a.steps))
-                runs[v]["bridge"].append(lock_step(a.bridge, configs[v], env, a.steps, tmp)["rtt_us"])
+                work = stats["step_cost_us"]["physics"]
+                runs[v]["ping_work"].append(ping_pong(a.pong, configs[v], env, a.steps, work_us=work))
                 print(f"  repetition {r + 1}/{a.repeat} {v}: done", file=sys.stderr, flush=True)
-        print(f"\nround trip Python → Rust → Python, µs (median over {a.repeat} interleaved runs of {a.steps})")
         print(
-            f"{'variant':<12} {'ping p50':>9} {'p99':>8} {'max':>8} | "
-            f"{'bridge p50':>10} {'p99':>8} {'max':>8} | ratio p50"
+            f"\nround trip Python → Rust → Python, µs, p50 / p99 (median over {a.repeat} interleaved runs of {a.steps})"
         )
+        print(f"MuJoCo physics between exchanges: {np.median(physics_us):.0f} µs per period (median)")
+        head = " | ".join(f"{k:>15}" for k in kinds)
+        print(f"{'variant':<12} | {head} | bridge / ping+work p50")
         table = {}
         for v in variants:
             row = {
                 f"{kind}_{stat}": float(np.median([m[stat] for m in runs[v][kind]]))
-                for kind in ("ping", "bridge")
+                for kind in kinds
                 for stat in ("p50", "p99", "max")
             }
-            row["ratio_p50"] = row["bridge_p50"] / row["ping_p50"]
+            row["ratio_p50"] = row["bridge_p50"] / row["ping_work_p50"]
             table[v] = row
-            print(
-                f"{v:<12} {row['ping_p50']:9.1f} {row['ping_p99']:8.1f} {row['ping_max']:8.1f} | "
-                f"{row['bridge_p50']:10.1f} {row['bridge_p99']:8.1f} {row['bridge_max']:8.1f} | {row['ratio_p50']:.2f}"
-            )
+            cells = " | ".join(f"{row[k + '_p50']:7.1f}/{row[k + '_p99']:7.1f}" for k in kinds)
+            print(f"{v:<12} | {cells} | {row['ratio_p50']:.2f}")
         report["round_trip"] = table
 
         steps = int(round(a.rtf_seconds * 1000))

@@ -208,8 +208,12 @@ pub(crate) struct Setup {
     pub(crate) name: String,
     /// Whether `Ok`-level messages are logged.
     pub(crate) logging_on: bool,
+    /// Whether logging off means no messages at all (FMI 3).
+    pub(crate) silent_when_off: bool,
     /// The FMU's resources directory, if the importer passed one.
     pub(crate) resources: Option<PathBuf>,
+    /// A warning to log once the instance exists.
+    pub(crate) notice: Option<String>,
 }
 
 /// Logs a refused instantiation with the function's name; always NULL.
@@ -231,7 +235,14 @@ pub(crate) fn instantiate<F: Face>(
     check: impl FnOnce() -> Result<Setup, String>,
 ) -> *mut c_void {
     catch_unwind(AssertUnwindSafe(move || match check() {
-        Ok(s) => F::registry().adopt(Instance::new(&s.name, s.logging_on, logger, s.resources)),
+        Ok(s) => {
+            let mut inst = Instance::new(&s.name, s.logging_on, logger, s.resources);
+            inst.silent_when_off = s.silent_when_off;
+            if let Some(n) = &s.notice {
+                inst.log(Status::Warning, &format!("{api}: {n}"));
+            }
+            F::registry().adopt(inst)
+        }
         Err(message) => refuse(&logger, api, &message),
     }))
     .unwrap_or(null_mut())
@@ -323,7 +334,12 @@ pub(crate) fn cstring(s: &str) -> CString {
 // ------------------------------------------------------------------------------------------
 
 /// The log categories of `modelDescription.xml`.
-const CATEGORIES: [&str; 2] = ["logStatusError", "logEvents"];
+pub(crate) const CATEGORIES: [&str; 4] = [
+    "logStatusWarning",
+    "logStatusDiscard",
+    "logStatusError",
+    "logEvents",
+];
 
 /// Logging on/off; the categories must be those of `modelDescription.xml`.
 pub(crate) unsafe fn set_debug_logging(
@@ -336,7 +352,7 @@ pub(crate) unsafe fn set_debug_logging(
             Some(c) if CATEGORIES.contains(&c) => {}
             other => {
                 return Err(Problem::error(format!(
-                    "categories[{i}]: expected logStatusError or logEvents, received {}",
+                    "categories[{i}]: expected logStatusWarning, logStatusDiscard, logStatusError or logEvents, received {}",
                     shown(other)
                 )))
             }

@@ -15,6 +15,17 @@
 use crate::variables::{guid, Causality, Initial, Kind, Variability, Variable, UNITS, VARIABLES};
 use std::fmt::Write as _;
 
+/// `author` of `modelDescription.xml`.
+pub const AUTHOR: &str = "The preimpact contributors";
+
+/// `copyright` of `modelDescription.xml`.
+pub const COPYRIGHT: &str = "Copyright 2026 The preimpact contributors";
+
+/// `license` of `modelDescription.xml`: the SPDX identifiers, and where the texts are (the
+/// FMI 3.0 §2.5 entry point `documentation/licenses/license.txt`,
+/// [`crate::documentation::licenses_txt`]).
+pub const LICENSE: &str = "Apache-2.0 (the FMU); resources/panda.urdf derives from franka_description, Apache-2.0. Texts: documentation/licenses/license.txt";
+
 /// What the FMU is, in one sentence: its `description` attribute and its documentation's lead.
 pub const DESCRIPTION: &str = "The preimpact controller: HQP pre-impact reconfiguration and joint impedance torque control of a Franka Panda";
 
@@ -206,11 +217,14 @@ fn header(fmi: Fmi, generation_date_and_time: &str) -> String {
     let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
     let _ = writeln!(
         x,
-        r#"<fmiModelDescription fmiVersion="{version}" modelName="{id}" {token}="{guid}" description="{description}" generationTool="preimpact-fmu {tool}" generationDateAndTime="{date}" variableNamingConvention="structured"{root_extra}>"#,
+        r#"<fmiModelDescription fmiVersion="{version}" modelName="{id}" {token}="{guid}" description="{description}" author="{author}" version="{tool}" copyright="{copyright}" license="{license}" generationTool="preimpact-fmu {tool}" generationDateAndTime="{date}" variableNamingConvention="structured"{root_extra}>"#,
         version = fmi.version(),
         id = crate::MODEL_IDENTIFIER,
         guid = guid(),
         description = escape(DESCRIPTION),
+        author = escape(AUTHOR),
+        copyright = escape(COPYRIGHT),
+        license = escape(LICENSE),
         tool = env!("CARGO_PKG_VERSION"),
         date = escape(generation_date_and_time),
     );
@@ -249,7 +263,7 @@ fn header(fmi: Fmi, generation_date_and_time: &str) -> String {
         }
         x.push_str("  </TypeDefinitions>\n");
     }
-    x.push_str("  <LogCategories>\n    <Category name=\"logStatusError\" description=\"Errors and discarded steps\"/>\n    <Category name=\"logEvents\" description=\"Lifecycle events\"/>\n  </LogCategories>\n");
+    x.push_str("  <LogCategories>\n    <Category name=\"logStatusWarning\" description=\"Warnings\"/>\n    <Category name=\"logStatusDiscard\" description=\"Discarded steps\"/>\n    <Category name=\"logStatusError\" description=\"Errors\"/>\n    <Category name=\"logEvents\" description=\"Lifecycle events\"/>\n  </LogCategories>\n");
     x.push_str("  <DefaultExperiment startTime=\"0\" stopTime=\"1\" stepSize=\"0.001\"/>\n");
     x.push_str("  <ModelVariables>\n");
     x
@@ -686,6 +700,24 @@ pub(crate) mod tests {
         }
         assert_eq!(Fmi::from_major(2), Fmi::V2);
         assert_eq!(Fmi::from_major(3), Fmi::V3);
+    }
+
+    /// Issue 9, item 11: the root element carried no author, version, copyright or license.
+    #[test]
+    fn both_versions_carry_author_version_copyright_and_license() {
+        for xml in [model_description_fmi2(DATE), model_description_fmi3(DATE)] {
+            let (elements, _) = parse(&xml);
+            let root = &elements[0];
+            assert_eq!(root.name, "fmiModelDescription");
+            assert_eq!(root.get("author"), Some(AUTHOR));
+            assert_eq!(root.get("version"), Some(env!("CARGO_PKG_VERSION")));
+            assert_eq!(root.get("copyright"), Some(COPYRIGHT));
+            let license = root.get("license").unwrap();
+            assert!(
+                license.contains("Apache-2.0")
+                    && license.contains("documentation/licenses/license.txt")
+            );
+        }
     }
 
     #[test]

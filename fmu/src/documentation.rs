@@ -11,6 +11,29 @@ use crate::variables::{
 };
 use std::fmt::Write as _;
 
+/// The files of `documentation/licenses/` besides the entry point: (name, what it covers).
+pub const LICENSE_FILES: [(&str, &str); 2] = [
+    ("LICENSE", "the FMU: its binaries, modelDescription.xml and documentation (Apache-2.0)"),
+    (
+        "LICENSE.franka_description",
+        "resources/panda.urdf and the URDF built into the binaries, derived from Franka Robotics' franka_description (Apache-2.0)",
+    ),
+];
+
+/// `documentation/licenses/license.txt`, the entry point FMI 3.0 §2.5 names for the licence
+/// information of an FMU (FMI 2 FMUs carry the same folder): which file covers which part.
+pub fn licenses_txt() -> String {
+    let mut t = format!(
+        "PreImpact.fmu {} - licences\n\n{}\n\n",
+        env!("CARGO_PKG_VERSION"),
+        crate::description::LICENSE
+    );
+    for (file, covers) in LICENSE_FILES {
+        t.push_str(&format!("{file}: {covers}\n"));
+    }
+    t
+}
+
 /// The FMU's `documentation/index.html` for FMI `fmi_version` (3 documents the FMI 3.0
 /// Co-Simulation FMU, anything else the FMI 2.0 one): what the controller computes, how to
 /// drive it, its status behaviour, FMU states, units and the full variable table. Deterministic.
@@ -48,7 +71,7 @@ impl Api {
                 do_step: "fmi2DoStep",
                 start_time: "the `startTime` of `fmi2SetupExperiment`",
                 states: "`fmi2GetFMUstate`, `fmi2SetFMUstate`, `fmi2FreeFMUstate`, `fmi2SerializedFMUstateSize`, `fmi2SerializeFMUstate` and `fmi2DeSerializeFMUstate`",
-                on_discard: "The instance is then in StepFailed: read the outputs (τ holds), restore an FMU state with `fmi2SetFMUstate`, `fmi2Reset` or `fmi2Terminate`.",
+                on_discard: "The instance is then in StepFailed: read the outputs (unchanged), restore an FMU state with `fmi2SetFMUstate`, `fmi2Reset` or `fmi2Terminate`.",
             },
             Fmi::V3 => Api {
                 v: "fmi3",
@@ -162,7 +185,7 @@ fn how_to_use_it(x: &mut String, api: &Api) {
         "ul",
         &[
             format!(
-                "Parameters (causality parameter, variability fixed) may be set after instantiation and in Initialization Mode. Leaving Initialization Mode builds the controller and calculates the initial outputs at the inputs: τ = g(q) within the limits, q* = q. The robot description is the parameter `{}`: a path relative to the FMU's `resources/` directory (default `panda.urdf`, the shipped `resources/panda.urdf`), or an absolute path; the importer passes the resources directory to {}.",
+                "Parameters (causality parameter, variability fixed) may be set after instantiation and in Initialization Mode. In Initialization Mode the outputs are calculated at the inputs and parameters set so far whenever one is read: τ = g(q) within the limits, q* = q; leaving Initialization Mode builds the controller with the same outputs. The robot description is the parameter `{}`: a path relative to the FMU's `resources/` directory (default `panda.urdf`, the shipped `resources/panda.urdf`), or an absolute path; the importer passes the resources directory to {}. Without a usable one (NULL, not a local `file:` URI, or a directory without the file) the default `panda.urdf` is the identical copy built into the binary.",
                 p(Vr::Urdf),
                 api.instantiate
             ),
@@ -194,7 +217,7 @@ fn status(x: &mut String, api: &Api, fmi: Fmi) {
         "ul",
         &[
             format!(
-                "Bad inputs: a non-finite input, `impact.force` < 0, `impact.repetitions` < 1, `impact.request` < 0, or inputs the controller rejects make `{}` return `{discard}`. No tick runs and the time stays; τ becomes the hold torque (the last torque, rate limited towards gravity compensation at the last valid q*, within the limits); the other outputs keep their values. {}",
+                "Bad inputs: a non-finite input, `impact.force` < 0, `impact.repetitions` < 1, `impact.request` < 0, or inputs the controller rejects make `{}` return `{discard}`. No tick runs and nothing changes: the time, every output and the controller stay exactly as before the call, so correcting the inputs and repeating the step gives, bit for bit, the outputs the step would have given. {}",
                 api.do_step, api.on_discard
             ),
             format!(
@@ -202,10 +225,10 @@ fn status(x: &mut String, api: &Api, fmi: Fmi) {
                 api.v
             ),
             format!(
-                "A refused step (`{}Error`: a wrong communication point, a step size that is not finite and > 0, a step past the stop time or of more than 100 000 control ticks) also sets τ to the hold torque, so that an importer that keeps applying τ applies no stale command; the instance then needs a reset or an FMU state.",
+                "A refused step (`{}Error`: a wrong communication point, a step size that is not finite and > 0, a step past the stop time or of more than 100 000 control ticks) sets τ to the hold torque (the last torque, rate limited towards gravity compensation at the last valid q*, within the limits), so that an importer that keeps applying τ applies no stale command; the instance then needs a reset or an FMU state.",
                 api.v
             ),
-            "Every refusal is logged with its reason (the variable, the value expected and the value received) in the category `logStatusError`, which is always on; lifecycle messages go to `logEvents` when debug logging is on.".into(),
+            "Every refusal is logged with its reason (the variable, the value expected and the value received) under the standard's category of its status (`logStatusWarning`, `logStatusDiscard`, `logStatusError`); lifecycle messages go to `logEvents` when debug logging is on. With debug logging off, FMI 2.0 still reports Warning and worse, FMI 3.0 calls no logger at all. The licences are in `documentation/licenses/`, entry point `license.txt`.".into(),
         ],
     );
 }
@@ -316,6 +339,16 @@ fn variables(x: &mut String, fmi: Fmi) {
 mod tests {
     use super::*;
     use crate::description::tests::parse;
+
+    /// Issue 9, item 11: `documentation/licenses/` had no entry point.
+    #[test]
+    fn the_licence_entry_point_names_every_licence_file() {
+        let t = licenses_txt();
+        for (file, _) in LICENSE_FILES {
+            assert!(t.contains(&format!("{file}: ")), "{file}");
+        }
+        assert!(t.contains("Apache-2.0"));
+    }
 
     #[test]
     fn the_page_is_well_formed_xhtml_and_self_contained() {

@@ -415,19 +415,30 @@ pub unsafe extern "C" fn fmi2Instantiate(
             ));
         }
         abi::check_token("fmuGUID", fmuGUID)?;
-        let resources = if fmuResourceLocation.is_null() {
-            None
+        // NULL or unusable (not a local file: URI): the built-in URDF (see `model.rs`),
+        // with a warning that says why.
+        let (resources, notice) = if fmuResourceLocation.is_null() {
+            (None, None)
         } else {
-            let uri = string(fmuResourceLocation)
-                .ok_or("fmuResourceLocation: expected a UTF-8 string")?;
-            let dir = crate::resources::from_file_uri(uri)
-                .map_err(|e| format!("fmuResourceLocation: {e}"))?;
-            Some(dir)
+            let dir = string(fmuResourceLocation)
+                .ok_or_else(|| "expected a UTF-8 string".to_owned())
+                .and_then(crate::resources::from_file_uri);
+            match dir {
+                Ok(d) => (Some(d), None),
+                Err(e) => (
+                    None,
+                    Some(format!(
+                        "fmuResourceLocation: {e}; the URDF built into the binary is used"
+                    )),
+                ),
+            }
         };
         Ok(Setup {
             name,
             logging_on: loggingOn != 0,
+            silent_when_off: false,
             resources,
+            notice,
         })
     })
 }
@@ -749,7 +760,7 @@ pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
 
 /// One communication step: `currentCommunicationPoint` must be the FMU's time and the step
 /// size finite and > 0; the control ticks in the step run (see `model.rs`). Bad inputs discard
-/// the step (τ holds) and leave the instance in StepFailed.
+/// the step (nothing changes, every output keeps its value) and leave the instance in StepFailed.
 #[no_mangle]
 pub unsafe extern "C" fn fmi2DoStep(
     c: fmi2Component,
@@ -951,4 +962,4 @@ pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
 }
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -645,6 +645,9 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     logMessage: fmi3LogMessageCallback,
     _intermediateUpdate: fmi3IntermediateUpdateCallback,
 ) -> fmi3Instance {
+    // A refused instantiation logs why even with logging off (there is no instance whose
+    // logging could be off, and the reason is the importer's only clue), as Reference-FMUs do;
+    // an instance with logging off never calls the logger (`silent_when_off`).
     let logger = make_logger(logMessage, instanceEnvironment);
     abi::instantiate::<Fmi3>(Api::InstantiateCoSimulation, logger, || {
         let name = abi::check_name(instanceName)?;
@@ -658,7 +661,9 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
         Ok(Setup {
             name,
             logging_on: loggingOn,
+            silent_when_off: true,
             resources: resource_dir(resourcePath)?,
+            notice: None,
         })
     })
 }
@@ -1772,7 +1777,8 @@ pub unsafe extern "C" fn fmi3GetOutputDerivatives(
 /// false (no events, the FMU never asks to stop, never returns early), `lastSuccessfulTime` is
 /// the FMU's time afterwards.
 ///
-/// Bad inputs discard the step: fmi3Discard, τ holds, the time stays (`lastSuccessfulTime` =
+/// Bad inputs discard the step: fmi3Discard, the instance is exactly as before the call (every
+/// output keeps its value, bit for bit), the time stays (`lastSuccessfulTime` =
 /// `currentCommunicationPoint`) and the FMU stays in Step Mode. FMI 3.0 has no Step Discarded
 /// state in Co-Simulation without early return, and a discarded call leaves the FMU in the state
 /// it was in: the importer can fix the inputs and repeat the step from the same point, restore

@@ -98,6 +98,17 @@ pub fn is_close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * 1f64.max(a.abs()).max(b.abs())
 }
 
+/// The log category of a message with `status`: FMI's standardized `logStatus*` names (FMI 3.0
+/// §2.4.5, declared in `modelDescription.xml`), `logEvents` for lifecycle messages.
+pub fn category(status: Status) -> &'static str {
+    match status {
+        Status::Ok => "logEvents",
+        Status::Warning => "logStatusWarning",
+        Status::Discard => "logStatusDiscard",
+        Status::Error | Status::Fatal => "logStatusError",
+    }
+}
+
 /// Receives log messages: status, category, message.
 pub type Logger = Box<dyn Fn(Status, &str, &str)>;
 
@@ -230,8 +241,11 @@ pub struct Instance {
     pub name: String,
     /// Lifecycle state.
     pub state: State,
-    /// Whether `Ok`-level messages are logged (errors always are).
+    /// Whether `Ok`-level messages are logged (errors always are, unless `silent_when_off`).
     pub logging_on: bool,
+    /// With logging off, log nothing at all (FMI 3: the logger is then not called); FMI 2
+    /// still reports Warning and worse.
+    pub silent_when_off: bool,
     /// The controller adapter.
     pub model: Model,
     start_time: f64,
@@ -256,6 +270,7 @@ impl Instance {
             name: name.to_owned(),
             state: State::Instantiated,
             logging_on,
+            silent_when_off: false,
             model: Model::new(resources),
             start_time: 0.0,
             stop_time: None,
@@ -266,17 +281,13 @@ impl Instance {
         }
     }
 
-    /// Logs; `Ok` messages only with logging on.
+    /// Logs under the category of `status` ([`category`]); with logging off `Ok` messages
+    /// are dropped, and every message when `silent_when_off`.
     pub fn log(&self, status: Status, message: &str) {
-        if status == Status::Ok && !self.logging_on {
+        if !self.logging_on && (status == Status::Ok || self.silent_when_off) {
             return;
         }
-        let category = if status == Status::Ok {
-            "logEvents"
-        } else {
-            "logStatusError"
-        };
-        (self.logger)(status, category, message);
+        (self.logger)(status, category(status), message);
     }
 
     /// The one escalation rule: Error → `Terminated`, Fatal → `StartAndEnd`; returns `status`.
@@ -317,6 +328,7 @@ impl Instance {
 
     /// Enter initialization mode.
     pub fn enter_initialization(&mut self) -> Result<(), Problem> {
+        self.model.set_initializing(true);
         self.state = State::InitializationMode;
         Ok(())
     }
@@ -399,6 +411,8 @@ impl Instance {
     /// `fmi2SetFMUstate`: everything, including the lifecycle state and the time.
     pub fn restore(&mut self, s: &InstanceSnapshot) -> Result<(), Problem> {
         self.model.restore(&s.model)?;
+        self.model
+            .set_initializing(s.state == State::InitializationMode);
         self.state = s.state;
         self.start_time = s.start_time;
         self.stop_time = s.stop_time;
@@ -460,6 +474,48 @@ mod tests {
         assert!(i.setup_experiment(1.0, Some(0.5)).is_err());
     }
 
+    /// Every reproducible output, as bits.
+    fn output_bits(i: &mut Instance) -> Vec<u64> {
+        let m = std::cell::RefCell::new(&mut i.model);
+        crate::abi::tests::output_bits(
+            |vr| m.borrow_mut().get_real(vr).unwrap(),
+            |vr| m.borrow_mut().get_integer(vr).unwrap(),
+        )
+    }
+
+    /// Issue 9, item 7: a discarded step used to move τ to the hold torque (and the rate
+    /// limiter's anchor with it), so repeating the step after fixing the input gave other
+    /// outputs than the step would have given. FMI 3 asks that a discarded call leave the
+    /// instance as it was: bit for bit, and the retried step equals an undisturbed one.
+    #[test]
+    fn a_discarded_step_changes_nothing_and_its_retry_is_bit_identical() {
+        let run = || {
+            let (mut i, _) = instance();
+            i.setup_experiment(0.0, None).unwrap();
+            i.enter_initialization().unwrap();
+            i.exit_initialization().unwrap();
+            // q away from q*: τ differs from gravity compensation, so a hold would show.
+            let q1 = i.model.get_real(Vr::Q1 as u32).unwrap();
+            i.model.set_real(Vr::Q1 as u32, q1 + 0.2).unwrap();
+            for k in 0..20 {
+                i.do_step(k as f64 * 0.001, 0.001).unwrap();
+            }
+            i
+        };
+        let (mut a, mut b) = (run(), run());
+        let before = output_bits(&mut a);
+        let snapshot = a.snapshot();
+        a.model.set_real(Vr::Dq4 as u32, f64::NAN).unwrap();
+        let e = a.do_step(0.02, 0.001).unwrap_err();
+        assert_eq!(e.status, Status::Discard);
+        assert_eq!(output_bits(&mut a), before, "the outputs after the discard");
+        a.model.set_real(Vr::Dq4 as u32, 0.0).unwrap();
+        assert_eq!(a.snapshot(), snapshot, "everything else");
+        a.do_step(0.02, 0.001).unwrap();
+        b.do_step(0.02, 0.001).unwrap();
+        assert_eq!(output_bits(&mut a), output_bits(&mut b), "the retried step");
+    }
+
     #[test]
     fn a_refused_step_moves_tau_to_the_hold_torque() {
         let (mut i, _) = instance();
@@ -487,6 +543,22 @@ mod tests {
             (after - before).abs() <= 1.0 + 1e-9,
             "rate limited: {before} -> {after}"
         );
+    }
+
+    #[test]
+    fn each_status_logs_under_its_declared_category() {
+        assert_eq!(category(Status::Ok), "logEvents");
+        assert_eq!(category(Status::Warning), "logStatusWarning");
+        assert_eq!(category(Status::Discard), "logStatusDiscard");
+        assert_eq!(category(Status::Error), "logStatusError");
+        let declared = crate::description::model_description_fmi3("2026-01-01T00:00:00Z");
+        for s in [Status::Warning, Status::Discard, Status::Error] {
+            assert!(
+                declared.contains(&format!("<Category name=\"{}\"", category(s))),
+                "{s:?}"
+            );
+            assert!(crate::abi::CATEGORIES.contains(&category(s)));
+        }
     }
 
     #[test]

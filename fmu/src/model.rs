@@ -7,6 +7,8 @@
 //!   Outputs and `time` are never settable.
 //! - The robot description is the `urdf` parameter: a path relative to the FMU's resources
 //!   directory (default `panda.urdf`, the shipped `resources/panda.urdf`) or an absolute path.
+//!   Without a usable resources directory the default falls back to the same URDF built into
+//!   the binary.
 //! - When initialization ends the outputs are calculated at the inputs (q, q̇):
 //!   [`Controller::initial_output`], i.e. τ = g(q) within the limits, q* = q.
 //! - The controller is sampled at `start + k·control_period`. A communication step [t, t + h)
@@ -15,9 +17,10 @@
 //!   more than [`MAX_TICKS_PER_STEP`] ticks is refused, so no call blocks the importer. Inputs
 //!   set before a step act in that step, so outputs never depend directly on inputs.
 //! - Non-finite inputs, `impact.force < 0`, `impact.repetitions < 1` or `impact.request < 0` (and
-//!   any input the core rejects) make the step [`ModelError::Discard`]: τ becomes
-//!   [`Controller::hold_torque`] (the last torque, rate limited towards gravity compensation at
-//!   the last valid q*), the other outputs and `time` keep their last values.
+//!   any input the core rejects) make the step [`ModelError::Discard`]: nothing changes (every
+//!   output, `time` and the controller stay as before the call, as FMI 3 asks of a discarded
+//!   step), so fixing the inputs and repeating the step gives bit for bit what the step would
+//!   have given. Only a refused step (an error of the caller) moves τ to [`Model::hold`].
 //! - `compute_time` is the wall-clock time of the last step's controller work: a diagnostic,
 //!   the one output that is not reproducible.
 
@@ -86,16 +89,26 @@ impl std::fmt::Display for ModelError {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Parameters {
+    #[serde(with = "any_f64")]
     control_period: f64,
     gains: i32,
+    #[serde(with = "any_f64")]
     stiffness: [f64; 7],
+    #[serde(with = "any_f64")]
     damping: [f64; 7],
+    #[serde(with = "any_f64")]
     alpha: f64,
+    #[serde(with = "any_f64")]
     beta: f64,
+    #[serde(with = "any_f64")]
     ramp_time: f64,
+    #[serde(with = "any_f64")]
     restitution: f64,
+    #[serde(with = "any_f64")]
     effective_duration: f64,
+    #[serde(with = "any_f64")]
     payload_mass: f64,
+    #[serde(with = "any_f64")]
     payload_com: [f64; 3],
     urdf: String,
     tool_frame: String,
@@ -105,14 +118,102 @@ pub struct Parameters {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Inputs {
+    #[serde(with = "any_f64")]
     q: [f64; 7],
+    #[serde(with = "any_f64")]
     dq: [f64; 7],
+    #[serde(with = "any_f64")]
     impact_position: [f64; 3],
+    #[serde(with = "any_f64")]
     impact_normal: [f64; 3],
+    #[serde(with = "any_f64")]
     impact_force: f64,
     impact_request: i32,
     impact_repetitions: i32,
     preconfigure: bool,
+}
+
+/// Serde for the reals an importer may set to anything (inputs, parameters before they are
+/// checked): JSON has no NaN or ±∞, which serde_json writes as `null` and then cannot read, so
+/// those three are the strings `"NaN"`, `"inf"`, `"-inf"`; finite values stay numbers (exact,
+/// `float_roundtrip`).
+mod any_f64 {
+    use serde::{de::Error as _, Deserialize, Deserializer, Serialize, Serializer};
+
+    #[derive(Serialize, Deserialize)]
+    #[serde(untagged)]
+    enum Repr {
+        Number(f64),
+        Text(String),
+    }
+
+    impl Repr {
+        fn of(x: f64) -> Repr {
+            match x {
+                x if x.is_finite() => Repr::Number(x),
+                x if x.is_nan() => Repr::Text("NaN".into()),
+                x if x > 0.0 => Repr::Text("inf".into()),
+                _ => Repr::Text("-inf".into()),
+            }
+        }
+
+        fn value<E: serde::de::Error>(self) -> Result<f64, E> {
+            match self {
+                Repr::Number(x) => Ok(x),
+                Repr::Text(t) => match t.as_str() {
+                    "NaN" => Ok(f64::NAN),
+                    "inf" => Ok(f64::INFINITY),
+                    "-inf" => Ok(f64::NEG_INFINITY),
+                    _ => Err(E::custom(format!(
+                        "expected a number, \"NaN\", \"inf\" or \"-inf\", received {t:?}"
+                    ))),
+                },
+            }
+        }
+    }
+
+    /// A scalar or an array of reals.
+    pub trait Reals: Sized {
+        fn write<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error>;
+        fn read<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error>;
+    }
+
+    impl Reals for f64 {
+        fn write<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            Repr::of(*self).serialize(s)
+        }
+        fn read<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            Repr::deserialize(d)?.value()
+        }
+    }
+
+    impl<const N: usize> Reals for [f64; N] {
+        fn write<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+            s.collect_seq(self.iter().map(|x| Repr::of(*x)))
+        }
+        fn read<'de, D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+            let v = Vec::<Repr>::deserialize(d)?;
+            if v.len() != N {
+                return Err(D::Error::custom(format!(
+                    "expected {N} values, received {}",
+                    v.len()
+                )));
+            }
+            let mut out = [0.0; N];
+            for (o, r) in out.iter_mut().zip(v) {
+                *o = r.value()?;
+            }
+            Ok(out)
+        }
+    }
+
+    pub fn serialize<T: Reals, S: Serializer>(x: &T, s: S) -> Result<S::Ok, S::Error> {
+        x.write(s)
+    }
+
+    pub fn deserialize<'de, T: Reals, D: Deserializer<'de>>(d: D) -> Result<T, D::Error> {
+        T::read(d)
+    }
 }
 
 /// The outputs.
@@ -161,8 +262,8 @@ impl ModelSnapshot {
         Self::from_value(v)
     }
 
-    /// The snapshot as a JSON value. Every number of a snapshot is finite, so JSON holds it
-    /// exactly (serde_json's `float_roundtrip`).
+    /// The snapshot as a JSON value: numbers exactly (serde_json's `float_roundtrip`), the
+    /// non-finite inputs and parameters an importer may have set as strings (`any_f64`).
     pub fn to_value(&self) -> Result<serde_json::Value, ModelError> {
         serde_json::to_value(self).map_err(|e| ModelError::Invalid(format!("snapshot: {e}")))
     }
@@ -205,6 +306,13 @@ pub struct Model {
     controller: Option<Controller>,
     /// The FMU's resources directory, if the importer gave one.
     resources: Option<PathBuf>,
+    /// In Initialization Mode (the outputs are calculated at the inputs when read).
+    initializing: bool,
+    /// An input or parameter changed since the outputs were last calculated.
+    dirty: bool,
+    /// Initialization Mode's controller and the parameters it was built from (reused when
+    /// initialization ends with the same parameters).
+    preview: Option<(Parameters, Controller)>,
 }
 
 fn status_code(s: &LevelStatus) -> i32 {
@@ -229,6 +337,9 @@ impl Model {
             outputs: Outputs::default(),
             controller: None,
             resources,
+            initializing: false,
+            dirty: true,
+            preview: None,
         };
         m.set_start_values();
         m
@@ -237,6 +348,9 @@ impl Model {
     /// Hook: every variable with a start value in [`VARIABLES`] takes it; the controller is dropped.
     pub fn set_start_values(&mut self) {
         self.controller = None;
+        self.initializing = false;
+        self.dirty = true;
+        self.preview = None;
         self.outputs = Outputs::default();
         self.time = 0.0;
         self.start_time = 0.0;
@@ -345,8 +459,46 @@ impl Model {
         })
     }
 
+    /// Hook (Reference-FMUs' `calculateValues`): in Initialization Mode, reading an output
+    /// first calculates the outputs at the current inputs and parameters,
+    /// [`Controller::initial_output`] (τ = g(q) within the limits), as FMI 3.0 §2.3.3 asks
+    /// (importers such as libcosim and OMSimulator read outputs there). Parameters or inputs the
+    /// controller refuses leave the outputs at their last calculated values; exiting
+    /// initialization then fails with the reason.
+    fn calculate_values(&mut self, vr: u32) {
+        let output = Vr::from_u32(vr).is_some_and(|v| v.variable().causality == Causality::Output);
+        if !(self.initializing && self.dirty && output) {
+            return;
+        }
+        let stale = self
+            .preview
+            .as_ref()
+            .is_none_or(|(p, _)| *p != self.parameters);
+        if stale {
+            self.preview = self
+                .scenario()
+                .ok()
+                .and_then(|s| Controller::new(s).ok())
+                .map(|c| (self.parameters.clone(), c));
+        }
+        if let Some((_, c)) = self.preview.as_mut() {
+            if let Ok(out) = c.initial_output(&self.inputs.q, &self.inputs.dq) {
+                Self::write_outputs(&mut self.outputs, out);
+            }
+        }
+        self.dirty = false;
+    }
+
+    /// Hook: whether the instance is in Initialization Mode (outputs are then calculated when
+    /// read); set on entering it and on restoring an FMU state.
+    pub fn set_initializing(&mut self, on: bool) {
+        self.initializing = on && self.controller.is_none();
+        self.dirty = true;
+    }
+
     /// Hook: reads a Real.
     pub fn get_real(&mut self, vr: u32) -> Result<f64, ModelError> {
+        self.calculate_values(vr);
         match self.lookup(vr, "Real")? {
             Slot::Real(x) => Ok(*x),
             _ => unreachable!("lookup checked the type"),
@@ -355,6 +507,7 @@ impl Model {
 
     /// Hook: reads an Integer.
     pub fn get_integer(&mut self, vr: u32) -> Result<i32, ModelError> {
+        self.calculate_values(vr);
         match self.lookup(vr, "Integer")? {
             Slot::Integer(x) => Ok(*x),
             _ => unreachable!("lookup checked the type"),
@@ -381,6 +534,7 @@ impl Model {
     pub fn set_string(&mut self, vr: u32, value: &str) -> Result<(), ModelError> {
         self.lookup(vr, "String")?;
         self.settable(vr)?;
+        self.dirty = true;
         if let Slot::String(x) = self.lookup(vr, "String")? {
             value.clone_into(x);
         }
@@ -391,6 +545,7 @@ impl Model {
     pub fn set_real(&mut self, vr: u32, value: f64) -> Result<(), ModelError> {
         self.lookup(vr, "Real")?;
         self.settable(vr)?;
+        self.dirty = true;
         if let Slot::Real(x) = self.lookup(vr, "Real")? {
             *x = value;
         }
@@ -401,6 +556,7 @@ impl Model {
     pub fn set_integer(&mut self, vr: u32, value: i32) -> Result<(), ModelError> {
         self.lookup(vr, "Integer")?;
         self.settable(vr)?;
+        self.dirty = true;
         if let Slot::Integer(x) = self.lookup(vr, "Integer")? {
             *x = value;
         }
@@ -411,6 +567,7 @@ impl Model {
     pub fn set_boolean(&mut self, vr: u32, value: bool) -> Result<(), ModelError> {
         self.lookup(vr, "Boolean")?;
         self.settable(vr)?;
+        self.dirty = true;
         if let Slot::Boolean(x) = self.lookup(vr, "Boolean")? {
             *x = value;
         }
@@ -441,9 +598,11 @@ impl Model {
                 "start time must be finite, received {start_time}"
             )));
         }
-        let scenario = self.scenario()?;
-        let mut controller = Controller::new(scenario)
-            .map_err(|e| ModelError::Invalid(format!("parameters: {e}")))?;
+        let mut controller = match self.preview.take() {
+            Some((p, c)) if p == self.parameters => c,
+            _ => Controller::new(self.scenario()?)
+                .map_err(|e| ModelError::Invalid(format!("parameters: {e}")))?,
+        };
         let initial = controller
             .initial_output(&self.inputs.q, &self.inputs.dq)
             .map_err(|e| {
@@ -453,6 +612,7 @@ impl Model {
         Self::write_outputs(&mut outputs, initial);
         self.outputs = outputs;
         self.controller = Some(controller);
+        self.initializing = false;
         self.time = start_time;
         self.start_time = start_time;
         self.ticks = 0;
@@ -601,8 +761,7 @@ impl Model {
             Err(reason) => {
                 // The core checks its inputs before it changes anything and the inputs are
                 // held over the step, so a rejection happens at the step's first tick: no
-                // tick ran, the tick count stays.
-                self.hold();
+                // tick ran, nothing changed.
                 Err(ModelError::Discard(format!(
                     "{reason}; step discarded, tau holds"
                 )))
@@ -610,7 +769,7 @@ impl Model {
         }
     }
 
-    /// After a discarded or refused step: τ moves (rate limited) towards gravity compensation
+    /// After a refused step (not a discarded one): τ moves (rate limited) towards gravity compensation
     /// at the last q*. Before the first control tick the controller has no torque to hold from:
     /// τ stays at the initial output, g(q) within the limits.
     pub fn hold(&mut self) {
@@ -634,7 +793,11 @@ impl Model {
             ticks: self.ticks,
             parameters: self.parameters.clone(),
             inputs: self.inputs.clone(),
-            outputs: self.outputs.clone(),
+            // Before initialization ends the outputs are calculated from the rest when read.
+            outputs: match self.controller {
+                Some(_) => self.outputs.clone(),
+                None => Outputs::default(),
+            },
             controller: self.controller.as_ref().map(|c| c.state().clone()),
         }
     }
@@ -645,6 +808,23 @@ impl Model {
     /// controller state the core accepts; on any error the model is unchanged.
     pub fn restore(&mut self, s: &ModelSnapshot) -> Result<(), ModelError> {
         let bad = |what: String| Err(ModelError::Invalid(format!("snapshot: {what}")));
+        if s.controller.is_none() {
+            // Before initialization ended: parameters and inputs are anything the importer
+            // set (checked when initialization ends), time and outputs are at their starts.
+            if !(s.time.is_finite() && s.start_time.is_finite() && s.ticks == 0) {
+                return bad(format!(
+                    "before initialization: expected finite times and 0 control ticks, received {} s, {} s and {} ticks",
+                    s.time, s.start_time, s.ticks
+                ));
+            }
+            if s.outputs != Outputs::default() {
+                return bad("outputs before initialization must be at their defaults".into());
+            }
+            self.controller = None;
+            self.preview = None;
+            self.assign(s);
+            return Ok(());
+        }
         let dt = s.parameters.control_period;
         if !(dt.is_finite() && dt > 0.0) {
             return bad(format!(
@@ -673,12 +853,7 @@ impl Model {
             return bad("an output is not finite".into());
         }
         let Some(state) = &s.controller else {
-            if *o != Outputs::default() {
-                return bad("outputs before initialization must be at their defaults".into());
-            }
-            self.controller = None;
-            self.assign(s);
-            return Ok(());
+            unreachable!("a snapshot without a controller returned above");
         };
         let rebuild = self.controller.is_none() || self.parameters != s.parameters;
         let mut fresh = None;
@@ -719,6 +894,7 @@ impl Model {
         self.parameters = s.parameters.clone();
         self.inputs = s.inputs.clone();
         self.outputs = s.outputs.clone();
+        self.dirty = true;
     }
 }
 
@@ -740,7 +916,7 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
     };
     let mut s = Scenario {
         control_period: p.control_period,
-        urdf: Some(urdf_path_of(p, resources)?),
+        urdf: urdf_of(p, resources)?,
         tool_frame: p.tool_frame.clone(),
         gains,
         ..Scenario::default()
@@ -758,6 +934,19 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
         });
     }
     Ok(s)
+}
+
+/// The URDF to load, `None` for the one built into the binary: the default `urdf` parameter
+/// (`panda.urdf`, shipped in `resources/`) falls back to the built-in copy of the same file when
+/// the importer passed no usable resources directory (NULL, not a local `file:` URI, or a
+/// directory without it); any other `urdf` must exist.
+fn urdf_of(p: &Parameters, resources: Option<&Path>) -> Result<Option<PathBuf>, ModelError> {
+    let shipped = matches!(Vr::Urdf.variable().kind, Kind::String(Some(u)) if u == p.urdf);
+    let found = resources.is_some_and(|dir| dir.join(&p.urdf).is_file());
+    if shipped && !found {
+        return Ok(None);
+    }
+    urdf_path_of(p, resources).map(Some)
 }
 
 /// The robot description the `urdf` parameter names: relative paths are resolved against
@@ -939,7 +1128,18 @@ mod tests {
         m.set_string(Vr::Urdf as u32, "missing.urdf").unwrap();
         let e = m.exit_initialization(0.0).unwrap_err().to_string();
         assert!(e.contains("missing.urdf"), "{e}");
+        // Issue 9, item 10: without resources the shipped urdf is the built-in copy...
+        for resources in [None, Some(PathBuf::from("/nonexistent/resources"))] {
+            let mut m = Model::new(resources);
+            m.exit_initialization(0.0).unwrap();
+            assert_eq!(tau(&mut m), {
+                let mut r = ready();
+                tau(&mut r)
+            });
+        }
+        // ...but another relative urdf needs them.
         let mut m = Model::new(None);
+        m.set_string(Vr::Urdf as u32, "other.urdf").unwrap();
         let e = m.exit_initialization(0.0).unwrap_err().to_string();
         assert!(e.contains("resources directory"), "{e}");
         let absolute = crate::tests::resources().join("panda.urdf");
@@ -1021,10 +1221,10 @@ mod tests {
             other => panic!("{other:?}"),
         }
         let held = m.get_real(Vr::Tau2 as u32).unwrap();
-        assert!(held.is_finite());
-        assert!(
-            (held - before).abs() < 1.0,
-            "hold torque moves rate limited"
+        assert_eq!(
+            held.to_bits(),
+            before.to_bits(),
+            "a discard changes nothing"
         );
         assert_eq!(m.get_real(Vr::Time as u32), Ok(0.001), "time stays");
         m.set_real(Vr::Dq4 as u32, 0.0).unwrap();

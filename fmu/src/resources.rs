@@ -1,11 +1,19 @@
 //! The FMU's resources directory as the importer names it: FMI 2 passes a URI
 //! (`fmuResourceLocation`, RFC 3986 `file:` URIs with percent-encoding), FMI 3 a native path.
+//! Without a usable one the model falls back to the URDF built into the binary (`model.rs`).
 
 use std::path::PathBuf;
 
 /// The directory a FMI 2 `fmuResourceLocation` names, or why it names none. Accepts
-/// `file:///abs/dir`, `file://localhost/abs/dir` and `file:/abs/dir`, percent-decoded.
+/// `file:///abs/dir`, `file://localhost/abs/dir` and `file:/abs/dir`, percent-decoded; on
+/// Windows `file:///C:/dir` is `C:\dir` ([`uri_path`]).
 pub fn from_file_uri(uri: &str) -> Result<PathBuf, String> {
+    uri_path(uri, cfg!(windows)).map(PathBuf::from)
+}
+
+/// The path of a local `file:` URI as text, for Windows (`windows`: RFC 8089's
+/// `file:///C:/a%20b/` is `C:\a b\`, its separators turned into backslashes) or for POSIX.
+pub fn uri_path(uri: &str, windows: bool) -> Result<String, String> {
     let rest = uri
         .strip_prefix("file:")
         .ok_or_else(|| format!("expected a file: URI, received {uri:?}"))?;
@@ -26,7 +34,19 @@ pub fn from_file_uri(uri: &str) -> Result<PathBuf, String> {
     if !path.starts_with('/') {
         return Err(format!("expected an absolute path in {uri:?}"));
     }
-    Ok(PathBuf::from(percent_decode(path)?))
+    let decoded = percent_decode(path)?;
+    if !windows {
+        return Ok(decoded);
+    }
+    // "/C:/dir" → "C:\dir"; a path without a drive letter stays rooted on the current drive.
+    let b = decoded.as_bytes();
+    let drive = b.len() >= 3 && b[1].is_ascii_alphabetic() && (b[2] == b':' || b[2] == b'|');
+    let path = if drive {
+        format!("{}:{}", &decoded[1..2], &decoded[3..])
+    } else {
+        decoded
+    };
+    Ok(path.replace('/', "\\"))
 }
 
 fn percent_decode(s: &str) -> Result<String, String> {
@@ -67,6 +87,28 @@ mod tests {
                 "{uri}"
             );
         }
+    }
+
+    /// Issue 9, item 10: `file:///C:/...` was decoded to "/C:/...", which Windows cannot open.
+    #[test]
+    fn windows_file_uris_decode_to_drive_paths() {
+        for (uri, path) in [
+            (
+                "file:///C:/Program%20Files/fmu/resources/",
+                r"C:\Program Files\fmu\resources\",
+            ),
+            ("file://localhost/d:/r", r"d:\r"),
+            ("file:/C:/r/", r"C:\r\"),
+            ("file:///C|/r", r"C:\r"),
+            ("file:///tmp/r", r"\tmp\r"),
+        ] {
+            assert_eq!(uri_path(uri, true).unwrap(), path, "{uri}");
+        }
+        assert_eq!(
+            uri_path("file:///C:/r", false).unwrap(),
+            "/C:/r",
+            "POSIX keeps the path"
+        );
     }
 
     #[test]

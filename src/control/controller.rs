@@ -2,7 +2,7 @@
 //! pre-impact reconfiguration β·(eq. 16) + α·(eq. 17) at level 2, q̇* integrated into q*, and the
 //! joint impedance law (eq. 5).
 
-use super::{ImpedanceGains, Scenario, TorqueLimiter};
+use super::{ClikErrorFrom, ImpedanceGains, Scenario, TorqueLimiter};
 use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
 use crate::hqp::{DenseHqp, HqpProblem, LevelStatus};
 use crate::impact::{
@@ -562,8 +562,12 @@ impl Controller {
             st.predicted_impulse = (1.0 + material.restitution) * reference.approach_speed / nwn;
         }
 
-        // Level 1: CLIK (eq. 4) at q*.
-        let error = pose_error(&reference.pose, &pose_star);
+        // Level 1: CLIK (eq. 4) with J(q*), e = x_d − x at q* or at the measured q.
+        let x = match sc.clik.error_from {
+            ClikErrorFrom::Reference => &pose_star,
+            ClikErrorFrom::Measured => &tool_pose,
+        };
+        let error = pose_error(&reference.pose, x);
         let gains = Vector6::from_column_slice(&sc.clik.gains);
         let [l1, l2] = &mut self.problem.levels[..] else {
             return Err(Error::InvalidProblem("the HQP must have two levels".into()));
@@ -624,6 +628,8 @@ impl Controller {
                     let v = sol.chi[i];
                     st.dq_star[i] = if v.is_finite() { v } else { 0.0 };
                 }
+                // Every level's status, every period (eq. 1 may relax a level's constraints).
+                d.hqp_status.copy_from_slice(&sol.status);
             }
             Err(_) => {
                 // The model produced data the solver refuses (non-finite rows): hold q*.

@@ -9,6 +9,6 @@ mod scenario;
 pub use controller::{Controller, ControllerState, Diagnostics, StepOutput, Targets};
 pub use impedance::{ImpedanceGains, TorqueLimiter};
 pub use scenario::{
-    CartesianLimits, ClikSettings, GainPreset, PayloadSpec, PreconfigurationSettings, Scenario,
-    ScheduledImpact, TorqueSettings,
+    CartesianLimits, ClikErrorFrom, ClikSettings, GainPreset, PayloadSpec,
+    PreconfigurationSettings, Scenario, ScheduledImpact, TorqueSettings,
 };

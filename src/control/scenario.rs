@@ -132,14 +132,40 @@ impl GainPreset {
 pub struct ClikSettings {
     /// Diagonal of K_p, linear x, y, z then angular [1/s]. Default (20, 20, 20, 10, 10, 10).
     pub gains: [f64; 6],
+    /// Which pose x enters the error `e = x_d − x` of eq. 4. Default `reference`
+    /// ([`ClikErrorFrom`] says why).
+    pub error_from: ClikErrorFrom,
 }
 
 impl Default for ClikSettings {
     fn default() -> Self {
         Self {
             gains: [20.0, 20.0, 20.0, 10.0, 10.0, 10.0],
+            error_from: ClikErrorFrom::Reference,
         }
     }
+}
+
+/// The pose x of eq. 4's error `e = x_d − x`. The Jacobian is J(q*) either way: the HQP's
+/// variable is q̇*, and q* is its integral.
+///
+/// The default is `reference`, the textbook closed-loop inverse kinematics (Siciliano): eq. 4
+/// here produces q* for the joint impedance (eq. 5), and its error at x(q*) corrects the drift of
+/// integrating q̇* into q*. q* is then a function of the plan alone: no noise from the measured
+/// q, one feedback loop (eq. 5 closes the loop on q), and a surface that stops the tool does not
+/// feed back into q* (with `measured` the error grows for as long as the tool is held, and the
+/// CLIK pushes q* into the surface until contact ends the press or `max_tracking_error` resets
+/// q*). `measured` is the paper's literal x: a second, Cartesian loop around eq. 5 that also
+/// removes eq. 5's steady tracking error. In the built-in simulator (one 20 N impact from the
+/// ready pose, 6 s) the two give 17.63 and 17.64 N peak force, no resyncs, and 0.44 and 0.12 mm
+/// tool tracking RMS.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClikErrorFrom {
+    /// x = x(q*), the pose of the integrated reference.
+    Reference,
+    /// x = x(q), the measured tool pose.
+    Measured,
 }
 
 /// Level 2: `β · eq. 16 + α · eq. 17`, with β switched on and off by a smooth ramp.

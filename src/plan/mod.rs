@@ -7,4 +7,6 @@ mod quintic;
 mod sequence;
 
 pub use quintic::{Quintic, Segment};
-pub use sequence::{ImpactRequest, Phase, Planner, PlannerSettings, Reference, ToolState};
+pub use sequence::{
+    approach_ramp, ImpactRequest, Phase, Planner, PlannerSettings, Reference, ToolState,
+};

@@ -11,8 +11,9 @@ pub struct PlannerSettings {
     pub pre_impact_height: f64,
     /// Duration of the move from wherever the tool is to the pre-impact pose [s]. Default 3.
     pub move_duration: f64,
-    /// Shortest approach from the pre-impact pose to the surface [s]; the approach lasts
-    /// `max(this, 2 h / v)` so that the quintic reaches speed v without overshooting. Default 0.5.
+    /// Shortest approach from the pre-impact pose to the surface [s]. The approach lasts
+    /// `max(this, 2 h / v)`; its quintic always lasts `2 h / v` (see [`approach_ramp`]), so a
+    /// faster approach first waits at the pre-impact pose for the difference. Default 0.5.
     pub min_approach_duration: f64,
     /// Duration of the retreat from the surface to the pre-impact pose [s]. Default 1.
     pub retreat_duration: f64,
@@ -76,6 +77,19 @@ impl PlannerSettings {
         }
         Ok(())
     }
+}
+
+/// Duration of the approach quintic from rest at height `h` above the surface to speed `v` at
+/// the surface, zero accelerations at both ends: `T = 2h/v` [s].
+///
+/// In normalised time τ = t/T and path s = depth/h this quintic has `s'(1) = r = vT/h` and
+/// `s''(τ) = τ(1 − τ)(60 − 24r + (60r − 120)τ)`; `s'(τ) = τ²((30 − 15r)τ² + (28r − 60)τ + 30 − 12r)`.
+/// The depth is monotone for `r ≤ 5/2` only (beyond it `s'` starts negative: the tool first
+/// moves away from the surface, as `T = max(0.5 s, 2h/v)` did above 0.12 m/s with h = 3 cm), and
+/// the speed rises monotonically to v, never above it, for `5/3 ≤ r ≤ 5/2`. `r = 2` is inside
+/// both ranges for every speed, so the approach's timing cannot break either.
+pub fn approach_ramp(h: f64, v: f64) -> f64 {
+    2.0 * h / v
 }
 
 /// One requested impact (or series of impacts at one force).
@@ -273,11 +287,12 @@ impl Planner {
                     };
                     let v = v.clamp(s.min_approach_speed, s.max_approach_speed);
                     self.approach_speed = v;
-                    let h = s.pre_impact_height;
-                    let duration = s.min_approach_duration.max(2.0 * h / v);
+                    let ramp = approach_ramp(s.pre_impact_height, v);
+                    let duration = s.min_approach_duration.max(ramp);
                     let from = self.pre_impact(&r);
                     let to = Se3::new(from.rotation, r.position);
-                    self.segment = Segment::new(from, to, t, duration, v);
+                    // Before its quintic starts a segment holds its start pose at rest.
+                    self.segment = Segment::new(from, to, t + duration - ramp, ramp, v);
                     self.phase = Phase::Approach;
                     self.next_start = t + s.impact_period.max(duration + s.retreat_duration);
                     self.press_start = None;

@@ -781,7 +781,7 @@ class Fmi3(Binding):
         self,
         name: str = "test",
         *,
-        logging_on: bool = False,
+        logging_on: bool = True,  # FMI 3: with logging off the FMU calls no logger at all
         token: bytes | None | Valid = VALID,
         resource_path: bytes | None | Valid = VALID,
         event_mode_used: bool = False,

@@ -75,7 +75,8 @@ class Shadow:
     """What the driver knows of one live instance: its lifecycle state (None: unknown)."""
 
     state: str | None
-    logger: bool
+    logger: bool  # messages are expected (a logger is there and, in FMI 3, logging is on)
+    callback: bool = True  # a logger was passed (FMI 3: fmi3SetDebugLogging switches `logger`)
 
 
 @dataclass
@@ -672,7 +673,11 @@ class Fuzz2(Fuzzer):
         elif kind == "name-null":
             name = None
         elif kind == "uri":
-            uri = rng.choice((b"http://example.com/resources", b"not a uri", b"\xff", b"file://host/"))
+            # Unusable: the built-in URDF is used (issue 9, item 10).
+            uri, expect_null = (
+                rng.choice((b"http://example.com/resources", b"not a uri", b"\xff", b"file://host/")),
+                False,
+            )
         elif kind == "uri-null":
             uri, expect_null = None, False
         elif kind == "uri-missing":
@@ -1054,7 +1059,7 @@ class Fuzz3(Fuzzer):
                 "path-missing",
                 "event-mode",
                 "no-logger",
-                "logging-on",
+                "logging-off",
                 "early-return",
                 "intermediate",
             )
@@ -1062,7 +1067,8 @@ class Fuzz3(Fuzzer):
         token: bytes | None = b.info.token.encode()
         name: bytes | None = f"fuzz{seq.index}".encode()
         path: bytes | None = b.resource_path.encode()
-        event_mode = early = logging_on = False
+        event_mode = early = False
+        logging_on = True  # FMI 3 calls no logger with logging off: most instances keep it on
         required: Any = None
         n_required = 0
         logger: Any = b._log_message
@@ -1086,8 +1092,8 @@ class Fuzz3(Fuzzer):
             event_mode = True
         elif kind == "no-logger":
             logger, has_logger = self.no_logger, False
-        elif kind == "logging-on":
-            logging_on = True
+        elif kind == "logging-off":
+            logging_on = False
         elif kind == "early-return":
             early = True
         elif kind == "intermediate":
@@ -1123,7 +1129,9 @@ class Fuzz3(Fuzzer):
             return
         if expect_null:
             self.violation(seq, f"fmi3InstantiateCoSimulation[{kind}] returned an instance")
-        self.born(seq, ptr, has_logger)
+        # With logging off an FMI 3 instance calls no logger (issue 9, item 9).
+        self.born(seq, ptr, has_logger and logging_on)
+        seq.live[ptr].callback = has_logger
 
     def c_instantiate(self, seq: Seq) -> None:
         if len(seq.live) < 3:
@@ -1381,7 +1389,10 @@ class Fuzz3(Fuzzer):
         tgt = self.target(seq)
         cats = rng.choice(([b"logEvents"], [b"logStatusError", b"logEvents"], [b"bogus"], [None], []))
         arr = None if rng.random() < 0.1 else fc.string_array(cats)
-        self.invoke(seq, "fmi3SetDebugLogging", tgt, tgt.ptr, rng.random() < 0.5, len(cats), arr)
+        on = rng.random() < 0.5
+        status = self.invoke(seq, "fmi3SetDebugLogging", tgt, tgt.ptr, on, len(cats), arr)
+        if status == fc.OK and tgt.shadow is not None:
+            tgt.shadow.logger = tgt.shadow.callback and on
 
     def c_version(self, seq: Seq) -> None:
         self.calls += 1

@@ -297,8 +297,10 @@ class Slave:
         unzipdir: Path,
         description: Description | None = None,
         instance_name: str | None = None,
-        logging_on: bool = False,
+        logging_on: bool | None = None,
     ) -> None:
+        # None: FMI 2 with logging off (errors are still logged), FMI 3 with logging on (with it
+        # off an FMI 3 FMU calls no logger, and the tests read the messages).
         self.unzipdir = unzipdir
         self.description = description if description is not None else read_description(unzipdir)
         d = self.description
@@ -316,7 +318,7 @@ class Slave:
             self.log.clear()
             self.fmu: Any = FMU2Slave(**kwargs)
             self._callbacks = _fmi2_callbacks()
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=bool(logging_on))
         else:
             self.log = []
             log = self.log
@@ -325,7 +327,7 @@ class Slave:
                 log.append(LogRecord(int(status), _text(category), _text(message)))
 
             self.fmu = FMU3Slave(**kwargs)
-            self.fmu.instantiate(loggingOn=logging_on, logMessage=log_message)
+            self.fmu.instantiate(loggingOn=logging_on is not False, logMessage=log_message)
 
     # -- lifecycle ------------------------------------------------------------------------------
 
@@ -453,7 +455,7 @@ def open_slave(
     unzipdir: Path,
     description: Description | None = None,
     instance_name: str | None = None,
-    logging_on: bool = False,
+    logging_on: bool | None = None,
 ) -> Iterator[Slave]:
     """A `Slave` that is freed when the block ends."""
     slave = Slave(unzipdir, description, instance_name, logging_on)

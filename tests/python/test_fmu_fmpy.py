@@ -4,8 +4,10 @@ reproduce the outputs bit for bit (in the same instance and, serialized, in a fr
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import fmpy
 import numpy as np
@@ -97,6 +99,34 @@ def test_description_has_the_expected_interface(description: Description) -> Non
     assert len(LIMITS) == 7, f"{URDF} has {len(LIMITS)} actuated joints"
 
 
+def test_description_names_author_version_copyright_and_licence(fmi_version: int) -> None:
+    """Issue 9, item 11: the root element's metadata, and `documentation/licenses/` with its
+    entry point `license.txt` naming every licence file in the folder."""
+    with zipfile.ZipFile(fmu_path(fmi_version)) as z:
+        root = ElementTree.fromstring(z.read("modelDescription.xml"))
+        for attribute in ("author", "version", "copyright", "license"):
+            assert root.get(attribute), f"modelDescription.xml has no {attribute}"
+        licences = sorted(n for n in z.namelist() if n.startswith("documentation/licenses/"))
+        entry = z.read("documentation/licenses/license.txt").decode()
+    assert "documentation/licenses/license.txt" in licences
+    for name in licences:
+        file = name.rsplit("/", 1)[1]
+        if file != "license.txt":
+            assert f"{file}: " in entry, f"license.txt does not name {file}:\n{entry}"
+
+
+def test_outputs_in_initialization_mode_are_gravity_at_the_inputs(unzipdir: Path, description: Description) -> None:
+    """Issue 9, item 6: read in Initialization Mode, τ is g(q) (Pinocchio) for the q set there."""
+    d = description
+    q = np.array([0.3, 0.4, -0.2, -1.8, 0.1, 1.7, 0.5])
+    with open_slave(unzipdir, d) as s:
+        s.enter_initialization()
+        s.set(dict(zip(Q, q.tolist(), strict=True)))
+        np.testing.assert_allclose(s.get_reals(TAU), gravity_oracle(q), rtol=0, atol=1e-9)
+        s.exit_initialization()
+        np.testing.assert_allclose(s.get_reals(TAU), gravity_oracle(q), rtol=0, atol=1e-9)
+
+
 # ------------------------------------------------------------------------------------------------
 # 2. simulate_fmu: hold 1 s, then one impact request
 # ------------------------------------------------------------------------------------------------
@@ -154,7 +184,7 @@ def test_simulate_fmu_holds_then_starts_the_impact_sequence(
 
 
 # ------------------------------------------------------------------------------------------------
-# 3. Bad inputs: the step is discarded, τ holds (rate limited), a valid input steps again
+# 3. Bad inputs: the step is discarded and changes nothing (τ keeps its bits), a valid input steps again
 # ------------------------------------------------------------------------------------------------
 
 BAD_INPUTS: dict[str, tuple[dict[str, Value], str]] = {
@@ -196,10 +226,8 @@ def test_bad_input_discards_the_step_and_tau_holds(case: str, unzipdir: Path, de
         assert any(culprit in r.message for r in new), f"no message names {culprit}:\n{log_text(new)}"
         tau_held = s.get_reals(TAU)
         check_torque(tau_held, LIMITS, f"{case}: after the discarded step")
-        step = np.abs(tau_held - tau_before)
-        assert np.all(step <= RATE_LIMIT + 1e-9), f"{case}: held τ moved by {step} N·m in one period"
-        # The hold torque heads for gravity compensation at the last valid q* (≈ q0 here).
-        assert abs(tau_held[0] - g1) < abs(tau_before[0] - g1), f"{case}: τ₁ {tau_before[0]} → {tau_held[0]}, g₁ = {g1}"
+        # A discarded step leaves the instance as it was (issue 9, item 7): τ bit for bit.
+        assert tau_held.tobytes() == tau_before.tobytes(), f"{case}: τ {tau_before} → {tau_held}"
         assert float(s.get("time")) == pytest.approx(t, abs=1e-12), "a discarded step must not advance time"
 
         if s.version == 2:

@@ -653,7 +653,7 @@ def test_debug_logging_categories(fmu: Binding) -> None:
         fmu,
         lambda: f(c, 1, 1, fc.string_array([b"bogus"])),
         ERROR,
-        'categories[0]: expected logStatusError or logEvents, received "bogus"',
+        'categories[0]: expected logStatusWarning, logStatusDiscard, logStatusError or logEvents, received "bogus"',
     )
     assert freed(fmu, c)
 
@@ -951,8 +951,6 @@ def bad_instantiations(b: Binding) -> list[tuple[str, dict[str, Any], str]]:
             ("empty name", {"raw_name": b""}, "instanceName must be a non-empty"),
             ("blank name", {"raw_name": b"  "}, "instanceName must be a non-empty"),
             ("NULL name", {"raw_name": None}, "instanceName must be a non-empty"),
-            ("http URI", {"resource_uri": b"http://example.com/r"}, "fmuResourceLocation"),
-            ("not a URI", {"resource_uri": b"resources"}, "fmuResourceLocation"),
         ]
     return [
         ("wrong token", {"token": b"{0}"}, "instantiationToken: expected"),
@@ -983,23 +981,28 @@ def test_bad_instantiation_arguments(fmu: Binding) -> None:
             expect(fmu, mark, None, None, f"{name}: not supported")
 
 
-def test_missing_resources_fail_initialization(fmu: Binding) -> None:
-    """Without a resources location the relative urdf cannot be found: Error when
-    initialization ends, with the reason; an absolute urdf then works."""
-    kwargs: dict[str, Any] = {"resource_uri": None} if isinstance(fmu, Fmi2) else {"resource_path": None}
-    for absolute in (False, True):
-        c = fmu.instantiate("no-resources", **kwargs)
-        assert c is not None
-        if absolute:
-            urdf = str(fmu.resource_dir / "panda.urdf").encode()
-            assert fmu.set_string(c, [fmu.info.vr("urdf")], [urdf]) == OK
-        assert fmu.start(c) == OK
-        if absolute:
-            expect(fmu, fmu.log.mark(), fmu.exit_init(c), OK)
-            steps(fmu, c, 2)
-        else:
-            expect(fmu, fmu.log.mark(), fmu.exit_init(c), ERROR, "resources directory")
-        assert freed(fmu, c)
+def test_missing_resources_fall_back_to_the_built_in_urdf(fmu: Binding) -> None:
+    """Without a (usable) resources location the default urdf is the copy built into the binary
+    (issue 9, item 10); another relative urdf cannot be found: Error when initialization ends,
+    with the reason; an absolute urdf works."""
+    nowhere: list[dict[str, Any]] = (
+        [{"resource_uri": None}, {"resource_uri": b"http://example.com/r"}, {"resource_uri": b"resources"}]
+        if isinstance(fmu, Fmi2)
+        else [{"resource_path": None}, {"resource_path": b"/nonexistent/resources/"}]
+    )
+    for kwargs in nowhere:
+        for urdf in (None, b"other.urdf", str(fmu.resource_dir / "panda.urdf").encode()):
+            c = fmu.instantiate("no-resources", **kwargs)
+            assert c is not None, f"{kwargs}"
+            if urdf is not None:
+                assert fmu.set_string(c, [fmu.info.vr("urdf")], [urdf]) == OK
+            assert fmu.start(c) == OK
+            if urdf == b"other.urdf":
+                expect(fmu, fmu.log.mark(), fmu.exit_init(c), ERROR, "other.urdf")
+            else:
+                expect(fmu, fmu.log.mark(), fmu.exit_init(c), OK)
+                steps(fmu, c, 2)
+            assert freed(fmu, c)
     c = fmu.instantiate()
     assert c is not None
     for urdf, needle in ((b"missing.urdf", "missing.urdf"), (b"", "urdf: expected a path")):

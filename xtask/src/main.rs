@@ -16,7 +16,7 @@
 //! now, so that rebuilding the same commit gives the same XML.
 
 use preimpact_fmu::description::{model_description_fmi2, model_description_fmi3};
-use preimpact_fmu::documentation::index_html;
+use preimpact_fmu::documentation::{index_html, licenses_txt, LICENSE_FILES};
 use preimpact_fmu::MODEL_IDENTIFIER;
 use std::fs::File;
 use std::io::Write;
@@ -191,6 +191,19 @@ fn package(o: &FmuOptions) -> Result<()> {
         .map_err(|e| format!("creating {}: {e}", out_dir.display()))?;
     let date = generation_date(&root)?;
     let binary = read(&lib)?;
+    // The licence files the entry point (license.txt) names, where the repository keeps them.
+    let sources = [
+        root.join("LICENSE"),
+        root.join("models/LICENSE.franka_description"),
+    ];
+    for ((name, _), source) in LICENSE_FILES.iter().zip(&sources) {
+        if source.file_name().and_then(|n| n.to_str()) != Some(name) {
+            return Err(format!(
+                "license.txt names {name}, packaged from {}",
+                source.display()
+            ));
+        }
+    }
     let shared = [
         ("resources/panda.urdf", root.join("models/panda.urdf")),
         ("documentation/licenses/LICENSE", root.join("LICENSE")),
@@ -239,6 +252,10 @@ fn package(o: &FmuOptions) -> Result<()> {
                 bytes: read(source)?,
             });
         }
+        entries.push(Entry {
+            path: "documentation/licenses/license.txt".into(),
+            bytes: licenses_txt().into_bytes(),
+        });
         let path = out_dir.join(file);
         write_zip(&path, &entries)?;
         let size = std::fs::metadata(&path).map(|m| m.len()).unwrap_or(0);

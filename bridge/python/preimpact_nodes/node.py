@@ -531,7 +531,9 @@ class Node:
             # 3. bounded wait for command k (control requests are handled meanwhile).
             deadline = sent + cfg.command_ns
             if period_end is not None:
-                deadline = min(deadline, period_end)
+                # The end of the period, but a full step for a period that started late (an overrun):
+                # else one late period would make every following one miss until the schedule caught up.
+                deadline = min(deadline, max(period_end, sent + cfg.step_ns))
             tau = self._await_command(k, deadline)
             got = clock()
             c.wait_ns += got - sent

@@ -420,7 +420,7 @@ fn bad_value_references_and_types_are_errors() {
         );
         logged(
             log,
-            "expected logStatusError or logEvents, received \"logNope\"",
+            "expected logStatusWarning, logStatusDiscard, logStatusError or logEvents, received \"logNope\"",
         );
         fmi2FreeInstance(c);
     }
@@ -731,5 +731,196 @@ fn a_panic_never_crosses_the_abi_and_is_fatal() {
             instance(c).is_some(),
             "not even fmi2FreeInstance (the standard's table)"
         );
+    }
+}
+
+/// Issue 9, item 1: `hqp_status` follows the solver every period. Joints 1, 3, 5 and 7 beyond
+/// their limits must each turn back at v̄, faster together than the Cartesian limit allows:
+/// the constraints of eq. 1 are inconsistent and every level reports infeasible (code 1).
+#[test]
+fn hqp_status_reports_an_infeasible_level() {
+    let log = log();
+    let c = initialized(log, None);
+    let status = |c| {
+        let vrs = [Vr::HqpStatus1 as u32, Vr::HqpStatus2 as u32];
+        let mut s = [-1; 2];
+        assert_eq!(
+            unsafe { fmi2GetInteger(c, vrs.as_ptr(), 2, s.as_mut_ptr()) },
+            fmi2OK
+        );
+        s
+    };
+    run(c, 2);
+    assert_eq!(status(c), [0, 0], "optimal at the start values");
+    let beyond = [3.2, 0.0, 3.2, -1.5, 3.2, 1.5, 3.2];
+    for (i, q) in beyond.iter().enumerate() {
+        assert_eq!(
+            set_real(c, Vr::from_u32(Vr::Q1 as u32 + i as u32).unwrap(), *q),
+            fmi2OK
+        );
+    }
+    unsafe {
+        assert_eq!(fmi2DoStep(c, 0.002, 0.001, 0), fmi2OK);
+        assert_eq!(status(c), [1, 1], "infeasible beyond the limits");
+        fmi2FreeInstance(c);
+    }
+}
+
+/// g(q) of the shipped Panda (the oracle of the initial outputs).
+pub(crate) fn gravity(q: &[f64; 7]) -> [f64; 7] {
+    let model = preimpact::sample_models::panda();
+    let mut data = preimpact::Data::new(&model);
+    preimpact::algorithm::compute_mass_and_gravity(&model, &mut data, q).unwrap();
+    std::array::from_fn(|i| data.gravity_torque[i])
+}
+
+/// A posture other than the start values, inside the limits.
+pub(crate) const OTHER_Q: [f64; 7] = [0.3, 0.4, -0.2, -1.8, 0.1, 1.7, 0.5];
+
+/// Issue 9, item 6: in Initialization Mode the outputs are calculated at the inputs set so far
+/// (τ = g(q)); before, they read 0 until initialization ended.
+#[test]
+fn outputs_in_initialization_mode_are_gravity_compensation_at_the_inputs() {
+    let log = log();
+    let c = instantiate(log);
+    let tau = |c| {
+        std::array::from_fn::<f64, 7, _>(|i| {
+            get_real(c, Vr::from_u32(Vr::Tau1 as u32 + i as u32).unwrap())
+        })
+    };
+    let near = |a: [f64; 7], b: [f64; 7]| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-12);
+    unsafe {
+        assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), fmi2OK);
+        assert_eq!(fmi2EnterInitializationMode(c), fmi2OK);
+        let start = crate::variables::READY_POSE;
+        assert!(near(tau(c), gravity(&start)), "{:?}", tau(c));
+        for (i, q) in OTHER_Q.iter().enumerate() {
+            assert_eq!(
+                set_real(c, Vr::from_u32(Vr::Q1 as u32 + i as u32).unwrap(), *q),
+                fmi2OK
+            );
+        }
+        assert!(
+            near(tau(c), gravity(&OTHER_Q)),
+            "after setting q: {:?}",
+            tau(c)
+        );
+        assert_eq!(get_real(c, Vr::QStar2), OTHER_Q[1]);
+        assert_eq!(fmi2ExitInitializationMode(c), fmi2OK);
+        assert!(near(tau(c), gravity(&OTHER_Q)), "after initialization");
+        fmi2FreeInstance(c);
+    }
+}
+
+/// Serializes `c`'s current FMU state and deserializes it into `into`, then sets it there.
+fn round_trip_state(c: fmi2Component, into: fmi2Component) -> fmi2Status {
+    unsafe {
+        let mut s: fmi2FMUstate = null_mut();
+        assert_eq!(fmi2GetFMUstate(c, &mut s), fmi2OK);
+        let mut size = 0;
+        assert_eq!(fmi2SerializedFMUstateSize(c, s, &mut size), fmi2OK);
+        let mut bytes = vec![0 as fmi2Byte; size];
+        assert_eq!(
+            fmi2SerializeFMUstate(c, s, bytes.as_mut_ptr(), size),
+            fmi2OK
+        );
+        let mut restored: fmi2FMUstate = null_mut();
+        let status = fmi2DeSerializeFMUstate(into, bytes.as_ptr(), size, &mut restored);
+        if status != fmi2OK {
+            return status;
+        }
+        fmi2SetFMUstate(into, restored)
+    }
+}
+
+/// Issue 9, item 8: a NaN or ±∞ input or parameter was serialized as JSON `null`, which the
+/// deserializer then refused, so such a state could be serialized but never read back.
+#[test]
+fn states_with_non_finite_inputs_and_parameters_round_trip() {
+    let log = log();
+    // A parameter before initialization, in Instantiated.
+    let c = instantiate(log);
+    let other = instantiate(log);
+    assert_eq!(set_real(c, Vr::Alpha, f64::NAN), fmi2OK);
+    assert_eq!(set_real(c, Vr::Beta, f64::NEG_INFINITY), fmi2OK);
+    assert_eq!(
+        round_trip_state(c, other),
+        fmi2OK,
+        "{:?}",
+        log.0.lock().unwrap()
+    );
+    unsafe {
+        assert_eq!(fmi2SetupExperiment(other, 0, 0.0, 0.0, 0, 0.0), fmi2OK);
+        assert_eq!(fmi2EnterInitializationMode(other), fmi2OK);
+    }
+    assert!(get_real(other, Vr::Alpha).is_nan());
+    assert_eq!(get_real(other, Vr::Beta), f64::NEG_INFINITY);
+    unsafe {
+        fmi2FreeInstance(c);
+        fmi2FreeInstance(other);
+    }
+    // Inputs after some steps.
+    let c = initialized(log, None);
+    let other = initialized(log, None);
+    run(c, 3);
+    assert_eq!(set_real(c, Vr::Dq4, f64::NAN), fmi2OK);
+    assert_eq!(set_real(c, Vr::ImpactForce, f64::INFINITY), fmi2OK);
+    assert_eq!(
+        round_trip_state(c, other),
+        fmi2OK,
+        "{:?}",
+        log.0.lock().unwrap()
+    );
+    assert!(get_real(other, Vr::Dq4).is_nan());
+    assert_eq!(get_real(other, Vr::ImpactForce), f64::INFINITY);
+    assert_eq!(outputs(other), outputs(c));
+    unsafe {
+        assert_eq!(
+            fmi2DoStep(other, 0.003, 0.001, 0),
+            fmi2Discard,
+            "the NaN is still there"
+        );
+        fmi2FreeInstance(c);
+        fmi2FreeInstance(other);
+    }
+}
+
+/// Issue 9, item 10: a NULL or unusable `fmuResourceLocation` used to refuse the instance (an
+/// http: URI) or fail initialization (NULL); both now run on the URDF built into the binary,
+/// an unusable URI with a warning that says so.
+#[test]
+fn without_usable_resources_the_built_in_urdf_is_used() {
+    for location in [
+        None,
+        Some(c"http://example.com/resources/"),
+        Some(c"not a uri"),
+    ] {
+        let log = log();
+        let cb = callbacks(log);
+        let g = guid_c();
+        let c = unsafe {
+            fmi2Instantiate(
+                c"test".as_ptr(),
+                fmi2CoSimulation,
+                g.as_ptr(),
+                location.map_or(null(), |l| l.as_ptr()),
+                &cb,
+                0,
+                0,
+            )
+        };
+        assert!(!c.is_null(), "{location:?}");
+        if location.is_some() {
+            logged(log, "the URDF built into the binary is used");
+        }
+        unsafe {
+            assert_eq!(fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0), fmi2OK);
+            assert_eq!(fmi2EnterInitializationMode(c), fmi2OK);
+            assert_eq!(fmi2ExitInitializationMode(c), fmi2OK, "{location:?}");
+            let tau1 = get_real(c, Vr::Tau1);
+            assert!((tau1 - gravity(&crate::variables::READY_POSE)[0]).abs() < 1e-12);
+            run(c, 2);
+            fmi2FreeInstance(c);
+        }
     }
 }

@@ -71,7 +71,7 @@ fn instantiate_with(
             token,
             resources,
             false,
-            false,
+            true, // loggingOn: the tests read the messages (with it off there are none)
             event_mode_used,
             false,
             null(),
@@ -297,9 +297,22 @@ fn instantiate_checks_its_arguments_and_says_why() {
         "resourcePath: expected NULL or an absolute directory path in UTF-8, received NULL or invalid UTF-8",
     );
     unsafe {
-        // NULL resources: instantiation works, a relative urdf fails at initialization.
+        // NULL resources: the shipped urdf is the copy built into the binary (issue 9, item
+        // 10); another relative urdf fails at initialization.
         let c = instantiate_with(log, name, t.as_ptr(), null(), false);
         assert!(!c.is_null());
+        assert_eq!(enter_initialization(c, None), fmi3OK);
+        assert_eq!(fmi3ExitInitializationMode(c), fmi3OK);
+        let g = crate::fmi2::tests::gravity(&crate::variables::READY_POSE);
+        assert!((get_f64(c, Vr::Tau1) - g[0]).abs() < 1e-12);
+        assert_eq!(do_step(c, 0.0, 0.001).status, fmi3OK);
+        fmi3FreeInstance(c);
+        let c = instantiate_with(log, name, t.as_ptr(), null(), false);
+        let other = c"other.urdf";
+        assert_eq!(
+            fmi3SetString(c, &(Vr::Urdf as u32), 1, &other.as_ptr(), 1),
+            fmi3OK
+        );
         assert_eq!(enter_initialization(c, None), fmi3OK);
         assert_eq!(fmi3ExitInitializationMode(c), fmi3Error);
         logged(log, "needs the FMU's resources directory");
@@ -725,7 +738,7 @@ fn bad_value_references_and_wrong_types_are_errors_that_say_which() {
         ("fmi3GetClock: variable phase is Int32, not Clock", Box::new(|c| unsafe { let mut x = false; fmi3GetClock(c, &(Vr::Phase as u32), 1, &mut x) })),
         ("fmi3SetClock: unknown value reference 4294967295", Box::new(|c| unsafe { fmi3SetClock(c, &u32::MAX, 1, &true) })),
         ("fmi3GetUInt8: nValues: expected nValueReferences = 1", Box::new(move |c| unsafe { fmi3GetUInt8(c, &q1, 1, null_mut(), 0) })),
-        ("fmi3SetDebugLogging: categories[1]: expected logStatusError or logEvents, received \"logNope\"", Box::new(|c| unsafe { fmi3SetDebugLogging(c, true, 2, [c"logEvents".as_ptr(), c"logNope".as_ptr()].as_ptr()) })),
+        ("fmi3SetDebugLogging: categories[1]: expected logStatusWarning, logStatusDiscard, logStatusError or logEvents, received \"logNope\"", Box::new(|c| unsafe { fmi3SetDebugLogging(c, true, 2, [c"logEvents".as_ptr(), c"logNope".as_ptr()].as_ptr()) })),
     ];
     for (needle, call) in cases {
         let c = initialized(log, None);
@@ -1034,7 +1047,7 @@ fn a_discarded_step_holds_torque_keeps_the_time_and_stays_in_step_mode() {
             step.last, 0.002,
             "lastSuccessfulTime: the time has not moved"
         );
-        logged(log, "2 logStatusError fmi3DoStep: input dq[4] is not finite (NaN); step discarded, tau holds");
+        logged(log, "2 logStatusDiscard fmi3DoStep: input dq[4] is not finite (NaN); step discarded, tau holds");
         assert_eq!(state(c), State::StepComplete, "Step Mode after a discard");
         let held = get_f64(c, Vr::Tau4);
         assert!(held.is_finite() && (held - tau_before).abs() < 1.0);
@@ -2282,7 +2295,7 @@ fn a_logger_that_calls_back_into_the_instance_is_refused() {
             t.as_ptr(),
             res.as_ptr(),
             false,
-            false,
+            true,
             false,
             false,
             null(),
@@ -2316,4 +2329,113 @@ fn a_logger_that_calls_back_into_the_instance_is_refused() {
         fmi3OK
     );
     unsafe { fmi3FreeInstance(c) };
+}
+
+/// Issue 9, item 6 (FMI 3.0 §2.3.3): in Initialization Mode the outputs are calculated at the
+/// inputs set so far, τ = g(q); an FMU state taken there restores that too.
+#[test]
+fn outputs_in_initialization_mode_are_gravity_compensation_at_the_inputs() {
+    use crate::fmi2::tests::{gravity, OTHER_Q};
+    let log = log();
+    let c = instantiate(log);
+    let tau = |c| {
+        std::array::from_fn::<f64, 7, _>(|i| {
+            get_f64(c, Vr::from_u32(Vr::Tau1 as u32 + i as u32).unwrap())
+        })
+    };
+    let near = |a: [f64; 7], b: [f64; 7]| a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-12);
+    assert_eq!(enter_initialization(c, None), fmi3OK);
+    assert!(near(tau(c), gravity(&crate::variables::READY_POSE)));
+    unsafe {
+        let mut s: fmi3FMUState = null_mut();
+        assert_eq!(fmi3GetFMUState(c, &mut s), fmi3OK);
+        let vrs: Vec<u32> = (0..7).map(|i| Vr::Q1 as u32 + i).collect();
+        assert_eq!(
+            fmi3SetFloat64(c, vrs.as_ptr(), 7, OTHER_Q.as_ptr(), 7),
+            fmi3OK
+        );
+        assert!(
+            near(tau(c), gravity(&OTHER_Q)),
+            "after setting q: {:?}",
+            tau(c)
+        );
+        assert_eq!(fmi3SetFMUState(c, s), fmi3OK);
+        assert!(
+            near(tau(c), gravity(&crate::variables::READY_POSE)),
+            "restored"
+        );
+        assert_eq!(
+            fmi3SetFloat64(c, vrs.as_ptr(), 7, OTHER_Q.as_ptr(), 7),
+            fmi3OK
+        );
+        assert_eq!(fmi3ExitInitializationMode(c), fmi3OK);
+        assert!(near(tau(c), gravity(&OTHER_Q)), "after initialization");
+        fmi3FreeInstance(c);
+    }
+}
+
+/// Issue 9, item 9: with logging off the logger was still called for every Discard and Error
+/// (FMI 3 says it is not called then), and a discarded step was logged as `logStatusError`.
+#[test]
+fn logging_off_calls_no_logger_and_discards_go_to_log_status_discard() {
+    let log = log();
+    let (t, r) = (token(), resource_path());
+    let c = unsafe {
+        fmi3InstantiateCoSimulation(
+            c"quiet".as_ptr(),
+            t.as_ptr(),
+            r.as_ptr(),
+            false,
+            false,
+            false,
+            false,
+            null(),
+            0,
+            env(log),
+            Some(record),
+            None,
+        )
+    };
+    assert!(!c.is_null());
+    assert_eq!(enter_initialization(c, None), fmi3OK);
+    assert_eq!(unsafe { fmi3ExitInitializationMode(c) }, fmi3OK);
+    assert_eq!(set_f64(c, Vr::Dq4, f64::NAN), fmi3OK);
+    assert_eq!(do_step(c, 0.0, 0.001).status, fmi3Discard);
+    let bad = [c"logNope".as_ptr()];
+    assert_eq!(
+        unsafe { fmi3SetDebugLogging(c, false, 1, bad.as_ptr()) },
+        fmi3Error
+    );
+    assert!(
+        log.0.lock().unwrap().is_empty(),
+        "{:?}",
+        log.0.lock().unwrap()
+    );
+    // On again: the same discard is logged, under logStatusDiscard.
+    let mut s: fmi3FMUState = null_mut();
+    let c2 = initialized(log, None);
+    unsafe {
+        assert_eq!(fmi3GetFMUState(c2, &mut s), fmi3OK);
+        let all = crate::abi::CATEGORIES.map(|c| CString::new(c).unwrap());
+        let ptrs = all.each_ref().map(|c| c.as_ptr());
+        assert_eq!(
+            fmi3SetDebugLogging(c2, true, ptrs.len(), ptrs.as_ptr()),
+            fmi3OK
+        );
+        assert_eq!(set_f64(c2, Vr::Dq4, f64::NAN), fmi3OK);
+        assert_eq!(do_step(c2, 0.0, 0.001).status, fmi3Discard);
+        logged(
+            log,
+            "2 logStatusDiscard fmi3DoStep: input dq[4] is not finite",
+        );
+        assert!(!log
+            .0
+            .lock()
+            .unwrap()
+            .iter()
+            .any(|m| m.starts_with("2 logStatusError")));
+        fmi3FreeFMUState(c2, &mut s);
+        fmi3FreeInstance(c2);
+        fmi3FreeInstance(c);
+    }
 }

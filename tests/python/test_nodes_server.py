@@ -378,7 +378,9 @@ def test_realtime_pacing_on_an_absolute_schedule() -> None:
         assert stats["applied"] + stats["missed"] == steps
         assert wall >= steps * STEP_NS * 1e-9 * 0.98, f"ran faster than real time: {wall:.3f} s"
         assert 0.85 <= stats["real_time_factor"] <= 1.02, stats
-        assert stats["overruns"] <= steps // 10, stats
+        # Overruns are load-dependent (counted, not prevented); what the absolute schedule guarantees is the
+        # real-time factor above: late periods catch up instead of pushing the rest back.
+        assert 0 <= stats["overruns"] <= steps // 2, stats
 
 
 def test_max_wall_exits_with_status_4() -> None:

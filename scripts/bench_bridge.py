@@ -46,7 +46,7 @@ STATE_BYTES, COMMAND_BYTES = 176, 96
 # name → (json5 insertions on top of the shipped file, extra environment)
 VARIANTS: dict[str, tuple[dict[str, Any], dict[str, str]]] = {
     "shipped": ({}, {}),
-    "qos-on": ({"transport/unicast/lowlatency": False, "transport/unicast/qos/enabled": True}, {}),
+    "default": ({"transport/unicast/lowlatency": False, "transport/unicast/qos/enabled": True}, {}),
     "lowlatency": ({"transport/unicast/lowlatency": True, "transport/unicast/qos/enabled": False}, {}),
     "no-batching": (
         {

@@ -475,8 +475,9 @@ class FakeSim(Peer):
         step = int(self.config.get("step_ns", 1_000_000))
         self.put("state", encode_state(k, k * step if t_ns is None else t_ns, self.q0, [0.0] * N, **kw))
 
-    def wait_command(self, timeout: float = 5.0) -> Command | None:
-        """The next command (control requests meanwhile are answered: stop gets an ACK with stats)."""
+    def _receive(self, timeout: float, until: str) -> Command | dict[str, Any] | None:
+        """Receives for at most `timeout` s: commands are kept, a `stop` is ACKed with stats. Returns the
+        first command (`until="command"`) or the stop request (`until="stop"`), or None."""
         deadline = time.monotonic() + timeout
         while (left := deadline - time.monotonic()) > 0:
             msg = self.inbox.get(left)
@@ -486,27 +487,27 @@ class FakeSim(Peer):
             if key.endswith("/command"):
                 cmd = decode_command(payload)
                 self.commands.append(cmd)
-                return cmd
-            req = json.loads(payload)
-            if req["op"] == "stop":
-                self.reply(req, True, "stopped", stats={"steps": len(self.commands)})
-        return None
-
-    def wait_stop(self, timeout: float = 10.0) -> dict[str, Any] | None:
-        deadline = time.monotonic() + timeout
-        while (left := deadline - time.monotonic()) > 0:
-            msg = self.inbox.get(left)
-            if msg is None:
-                return None
-            key, payload = msg
-            if key.endswith("/command"):
-                self.commands.append(decode_command(payload))
+                if until == "command":
+                    return cmd
                 continue
             req: dict[str, Any] = json.loads(payload)
             if req["op"] == "stop":
                 self.reply(req, True, "stopped", stats={"steps": len(self.commands)})
-                return req
+                if until == "stop":
+                    return req
         return None
+
+    def wait_command(self, timeout: float = 5.0) -> Command | None:
+        """The next command (a `stop` meanwhile gets an ACK with stats)."""
+        got = self._receive(timeout, "command")
+        assert got is None or isinstance(got, Command)
+        return got
+
+    def wait_stop(self, timeout: float = 10.0) -> dict[str, Any] | None:
+        """The bridge's `stop` request, ACKed (commands meanwhile are kept)."""
+        got = self._receive(timeout, "stop")
+        assert got is None or isinstance(got, dict)
+        return got
 
 
 def finite_within_limits(tau: Sequence[float]) -> bool:

@@ -1,6 +1,6 @@
-//! Issue 9, item 2: the approach quintic moved away from the surface before coming down when the
-//! requested speed was above ~0.12 m/s. Its duration was `max(0.5 s, 2h/v)`, and a rest-to-v
-//! quintic with zero end accelerations over the height h is monotone only while v·T ≤ 2.5 h.
+//! The approach quintic goes only towards the surface (with a duration of `max(0.5 s, 2h/v)` it
+//! once moved away first above ~0.12 m/s): a rest-to-v quintic with zero end accelerations
+//! over the height h is monotone only while v·T ≤ 2.5 h.
 //! For every speed the planner accepts, and any valid timing settings, the reference must go
 //! only towards the surface, never faster than v, and reach the surface at exactly v.
 

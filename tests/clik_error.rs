@@ -1,5 +1,5 @@
-//! Issue 9, item 5: the CLIK error of eq. 4 was always computed at q*, where the paper writes
-//! the actual x. `clik.error_from` chooses (`reference`, the default, or `measured`); level 1's
+//! Where the CLIK error of eq. 4 is taken: at q* (the reference pose) or at the measured q, as the
+//! paper writes x. `clik.error_from` chooses (`reference`, the default, or `measured`); level 1's
 //! right-hand side `ẋ_d + K_p e` shows which pose entered e.
 
 use preimpact::algorithm::{forward_kinematics, frame_placement};

@@ -1,6 +1,5 @@
-//! Issue 9, item 1: on a successful solve `Controller::step` did not copy the solution's
-//! per-level status into the diagnostics, so `hqp_status` stayed at its first value
-//! (`Optimal`) forever. Here a level is made infeasible (eq. 1's constraints inconsistent: a
+//! Every period reports every HQP level's status (a successful solve once left `hqp_status`
+//! at its first value, `Optimal`, forever). Here a level is made infeasible (eq. 1's constraints inconsistent: a
 //! joint beyond its limit must move at v̄ while Cartesian limits of 1 µm/s hold the tool still)
 //! and the status must say so, in the controller and in `preimpact step --json`, and recover
 //! once the constraints are consistent again.

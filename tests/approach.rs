@@ -25,6 +25,7 @@ fn check_approach(s: PlannerSettings, v: f64) -> Result<(), String> {
     let far = ToolState {
         position: Vector3::new(0.5, 0.0, 1.0),
         velocity: Vector3::zeros(),
+        force: Vector3::zeros(),
     };
     let mut speed = |_: &ImpactRequest| v;
     planner.update(0.0, &far, &mut speed);

@@ -166,9 +166,29 @@ fn force_impulse_map_round_trips_and_validates() {
     wood.validate().unwrap();
     assert_eq!(wood.restitution, 0.22);
     for f in [20.0, 25.0, 30.0] {
-        let p = wood.impulse_for_force(f);
-        assert!((wood.force_for_impulse(p) - f).abs() < 1e-12);
-        assert!((p - f * wood.effective_duration).abs() < 1e-15);
+        for m in [0.5, 2.0] {
+            let p = wood.impulse_for_force(f, m);
+            assert!((wood.force_for_impulse(p, m) - f).abs() < 1e-12);
+            assert!((p - f * wood.effective_duration).abs() < 1e-15);
+        }
+    }
+    // A power-law map: the impulse solves its defining equation ‖F̂‖ = T(m, v(‖F̂‖)) F.
+    let hertz = ImpactMaterial {
+        mass_exponent: 0.4,
+        speed_exponent: -0.2,
+        reference_mass: 2.0,
+        reference_speed: 0.05,
+        ..wood
+    };
+    hertz.validate().unwrap();
+    for (f, m) in [(20.0, 1.0), (30.0, 3.5), (5.0, 0.3)] {
+        let p = hertz.impulse_for_force(f, m);
+        let v = p / ((1.0 + hertz.restitution) * m);
+        assert!(
+            (p - hertz.duration(m, v) * f).abs() < 1e-12 * p,
+            "{f} N, {m} kg"
+        );
+        assert!((hertz.force_for_impulse(p, m) - f).abs() < 1e-9 * f);
     }
     for bad in [
         ImpactMaterial {
@@ -183,10 +203,73 @@ fn force_impulse_map_round_trips_and_validates() {
             effective_duration: f64::NAN,
             ..wood
         },
+        ImpactMaterial {
+            speed_exponent: 1.0,
+            ..wood
+        },
+        ImpactMaterial {
+            reference_mass: 0.0,
+            ..wood
+        },
+        ImpactMaterial {
+            mass_exponent: f64::INFINITY,
+            ..wood
+        },
     ] {
         assert!(bad.validate().is_err());
     }
     let parsed: Result<ImpactMaterial, _> =
         serde_json::from_str(r#"{"restitution": 0.2, "effective_duration": 0.01, "typo": 1}"#);
     assert!(parsed.is_err(), "unknown fields are rejected");
+}
+
+/// Impulse / peak force of a point mass `m` hitting the contact law `force(δ, δ̇)` at speed `v`
+/// (fine explicit integration until it lets go).
+fn simulated_duration(m: f64, v: f64, force: impl Fn(f64, f64) -> f64) -> f64 {
+    let (mut x, mut xd, mut impulse, mut peak) = (0.0_f64, v, 0.0, 0.0_f64);
+    let h = 1e-7;
+    loop {
+        let f = force(x, xd).max(0.0);
+        impulse += f * h;
+        peak = peak.max(f);
+        xd -= f / m * h;
+        x += xd * h;
+        if x <= 0.0 && xd < 0.0 {
+            return impulse / peak;
+        }
+    }
+}
+
+#[test]
+fn the_maps_exponents_are_those_of_the_contact_laws() {
+    // The derivation in `ImpactMaterial`'s doc: T = impulse/peak ∝ m^½ for a linear spring-damper,
+    // m^{2/5} v^{-1/5} for Hertz, checked by integrating each law (an oracle sharing no code).
+    let linear = |x: f64, xd: f64| 2e4 * x + 20.0 * xd;
+    let hertz = |x: f64, _: f64| 2e6 * x.max(0.0).powf(1.5);
+    let slope = |t1: f64, t2: f64, r: f64| (t2 / t1).ln() / r.ln();
+    let a_lin = slope(
+        simulated_duration(1.0, 0.05, linear),
+        simulated_duration(4.0, 0.05, linear),
+        4.0,
+    );
+    let b_lin = slope(
+        simulated_duration(1.0, 0.05, linear),
+        simulated_duration(1.0, 0.2, linear),
+        4.0,
+    );
+    let a_hz = slope(
+        simulated_duration(1.0, 0.05, hertz),
+        simulated_duration(4.0, 0.05, hertz),
+        4.0,
+    );
+    let b_hz = slope(
+        simulated_duration(1.0, 0.05, hertz),
+        simulated_duration(1.0, 0.2, hertz),
+        4.0,
+    );
+    // The linear law's damping makes √m only asymptotic (ζ ∝ 1/√m): within 0.05.
+    assert!((a_lin - 0.5).abs() < 0.05, "linear: mass exponent {a_lin}");
+    assert!(b_lin.abs() < 1e-3, "linear: speed exponent {b_lin}");
+    assert!((a_hz - 0.4).abs() < 2e-3, "Hertz: mass exponent {a_hz}");
+    assert!((b_hz + 0.2).abs() < 2e-3, "Hertz: speed exponent {b_hz}");
 }

@@ -30,6 +30,7 @@ fn run(table: bool, repetitions: u32, duration: f64) -> Run {
     let mut tool = ToolState {
         position: start.translation,
         velocity: Vector3::zeros(),
+        force: Vector3::zeros(),
     };
     let mut out = Run {
         phases: vec![],
@@ -60,14 +61,18 @@ fn run(table: bool, repetitions: u32, duration: f64) -> Run {
             out.speed_at_surface.push(-v.z);
         }
         prev_ref_z = p.z;
+        // The table stops it and pushes back (the force the controller's observer would see).
+        let mut force = Vector3::zeros();
         if table && p.z < 0.0 {
             p.z = 0.0;
             v.z = 0.0;
+            force.z = 10.0;
         }
         out.lowest = out.lowest.min(p.z);
         tool = ToolState {
             position: p,
             velocity: v,
+            force,
         };
     }
     out.counts = planner.counts();
@@ -160,6 +165,7 @@ fn slow_approaches_push_the_next_impact_back_instead_of_overlapping() {
     let mut tool = ToolState {
         position: start.translation,
         velocity: Vector3::zeros(),
+        force: Vector3::zeros(),
     };
     let mut starts = vec![];
     let mut last = Phase::Hold;
@@ -172,13 +178,16 @@ fn slow_approaches_push_the_next_impact_back_instead_of_overlapping() {
         last = r.phase;
         let mut p = r.pose.translation;
         let mut v = r.twist.fixed_rows::<3>(0).into_owned();
+        let mut force = Vector3::zeros();
         if p.z < 0.0 {
             p.z = 0.0;
             v.z = 0.0;
+            force.z = 10.0;
         }
         tool = ToolState {
             position: p,
             velocity: v,
+            force,
         };
     }
     assert_eq!(starts.len(), 2);

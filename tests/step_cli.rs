@@ -132,7 +132,30 @@ fn simulate_runs_a_scheduled_impact() {
     ]);
     assert_eq!(out["impacts_with_contact"].as_u64(), Some(1), "{out:?}");
     assert!(out["peak_contact_force"].as_f64().unwrap() > 1.0);
-    let lines = std::fs::read_to_string(&csv).unwrap().lines().count();
-    assert_eq!(lines, 8001, "a header and one row per period");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert_eq!(
+        text.lines().count(),
+        8001,
+        "a header and one row per period"
+    );
+    // The observer's force estimate is in the log and sees the impact the simulator saw.
+    let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (force, fhat) = (col("force"), col("fhat_z"));
+    assert_eq!(col("tau_ext7"), head.len() - 1);
+    let (mut peak, mut peak_hat, mut free) = (0.0_f64, 0.0_f64, 0.0_f64);
+    for line in text.lines().skip(1) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        peak = peak.max(v[force]);
+        peak_hat = peak_hat.max(v[fhat]);
+        if peak == 0.0 {
+            free = free.max(v[fhat].abs());
+        }
+    }
+    assert!(
+        peak_hat > 0.5 * peak,
+        "estimate peaks at {peak_hat} N, the simulator at {peak} N"
+    );
+    assert!(free < 0.1, "estimate {free} N before any contact");
     std::fs::remove_dir_all(&dir).unwrap();
 }

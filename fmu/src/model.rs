@@ -107,6 +107,19 @@ pub struct Parameters {
     #[serde(with = "any_f64")]
     effective_duration: f64,
     #[serde(with = "any_f64")]
+    mass_exponent: f64,
+    #[serde(with = "any_f64")]
+    speed_exponent: f64,
+    #[serde(with = "any_f64")]
+    reference_mass: f64,
+    #[serde(with = "any_f64")]
+    reference_speed: f64,
+    #[serde(with = "any_f64")]
+    observer_gain: f64,
+    #[serde(with = "any_f64")]
+    contact_threshold: f64,
+    contact_detection: i32,
+    #[serde(with = "any_f64")]
     payload_mass: f64,
     #[serde(with = "any_f64")]
     payload_com: [f64; 3],
@@ -232,6 +245,11 @@ pub struct Outputs {
     impact_contacts: i32,
     impact_misses: i32,
     compute_time: f64,
+    reference_position: [f64; 3],
+    reference_velocity: [f64; 3],
+    effective_mass: f64,
+    tau_ext: [f64; 7],
+    contact_force: [f64; 3],
 }
 
 /// Everything that restores a [`Model`] exactly.
@@ -407,6 +425,19 @@ impl Model {
             ImpactContacts => Slot::Integer(&mut o.impact_contacts),
             ImpactMisses => Slot::Integer(&mut o.impact_misses),
             ComputeTime => Slot::Real(&mut o.compute_time),
+            ReferencePosition1 | ReferencePosition2 | ReferencePosition3 => {
+                Slot::Real(&mut o.reference_position[vr.offset(ReferencePosition1)])
+            }
+            ReferenceVelocity1 | ReferenceVelocity2 | ReferenceVelocity3 => {
+                Slot::Real(&mut o.reference_velocity[vr.offset(ReferenceVelocity1)])
+            }
+            EffectiveMass => Slot::Real(&mut o.effective_mass),
+            TauExt1 | TauExt2 | TauExt3 | TauExt4 | TauExt5 | TauExt6 | TauExt7 => {
+                Slot::Real(&mut o.tau_ext[vr.offset(TauExt1)])
+            }
+            ContactForce1 | ContactForce2 | ContactForce3 => {
+                Slot::Real(&mut o.contact_force[vr.offset(ContactForce1)])
+            }
             ControlPeriod => Slot::Real(&mut p.control_period),
             Gains => Slot::Integer(&mut p.gains),
             Stiffness1 | Stiffness2 | Stiffness3 | Stiffness4 | Stiffness5 | Stiffness6
@@ -419,6 +450,13 @@ impl Model {
             RampTime => Slot::Real(&mut p.ramp_time),
             Restitution => Slot::Real(&mut p.restitution),
             EffectiveDuration => Slot::Real(&mut p.effective_duration),
+            MassExponent => Slot::Real(&mut p.mass_exponent),
+            SpeedExponent => Slot::Real(&mut p.speed_exponent),
+            ReferenceMass => Slot::Real(&mut p.reference_mass),
+            ReferenceSpeed => Slot::Real(&mut p.reference_speed),
+            ObserverGain => Slot::Real(&mut p.observer_gain),
+            ContactThreshold => Slot::Real(&mut p.contact_threshold),
+            ContactDetection => Slot::Integer(&mut p.contact_detection),
             PayloadMass => Slot::Real(&mut p.payload_mass),
             PayloadCom1 | PayloadCom2 | PayloadCom3 => {
                 Slot::Real(&mut p.payload_com[vr.offset(PayloadCom1)])
@@ -680,6 +718,11 @@ impl Model {
         let clamp = |n: u32| i32::try_from(n).unwrap_or(i32::MAX);
         outputs.impact_contacts = clamp(d.impacts.0);
         outputs.impact_misses = clamp(d.impacts.1);
+        outputs.reference_position = d.reference_position;
+        outputs.reference_velocity = d.reference_velocity;
+        outputs.effective_mass = d.effective_mass;
+        outputs.tau_ext.copy_from_slice(&d.external_torque);
+        outputs.contact_force = d.contact_force;
     }
 
     /// Hook: one communication step [t, t + h): runs every control tick in it (see the module
@@ -848,7 +891,16 @@ impl Model {
         let o = &s.outputs;
         let reals = o.tau.iter().chain(&o.q_star).chain(&o.dq_star);
         let reals = reals.chain(&o.tool_position).chain(&o.tool_velocity);
-        let mut reals = reals.chain([&o.w, &o.predicted_impulse, &o.compute_time]);
+        let reals = reals
+            .chain(&o.reference_position)
+            .chain(&o.reference_velocity);
+        let reals = reals.chain(&o.tau_ext).chain(&o.contact_force);
+        let mut reals = reals.chain([
+            &o.w,
+            &o.predicted_impulse,
+            &o.compute_time,
+            &o.effective_mass,
+        ]);
         if !reals.all(|x| x.is_finite()) {
             return bad("an output is not finite".into());
         }
@@ -926,6 +978,22 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
     s.preconfiguration.ramp_time = p.ramp_time;
     s.material.restitution = p.restitution;
     s.material.effective_duration = p.effective_duration;
+    s.material.mass_exponent = p.mass_exponent;
+    s.material.speed_exponent = p.speed_exponent;
+    s.material.reference_mass = p.reference_mass;
+    s.material.reference_speed = p.reference_speed;
+    s.observer.gain = p.observer_gain;
+    s.planner.contact_force_threshold = p.contact_threshold;
+    s.planner.contact_detection = match p.contact_detection {
+        0 => preimpact::plan::ContactDetection::Force,
+        1 => preimpact::plan::ContactDetection::Band,
+        2 => preimpact::plan::ContactDetection::Either,
+        d => {
+            return Err(ModelError::Invalid(format!(
+                "contact.detection: expected 0 (force), 1 (band) or 2 (either), received {d}"
+            )))
+        }
+    };
     if p.payload_mass != 0.0 || p.payload_com != [0.0; 3] {
         s.payload = Some(PayloadSpec {
             mass: p.payload_mass,

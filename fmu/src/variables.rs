@@ -77,6 +77,23 @@ pub enum Vr {
     ImpactContacts,
     ImpactMisses,
     ComputeTime,
+    ReferencePosition1,
+    ReferencePosition2,
+    ReferencePosition3,
+    ReferenceVelocity1,
+    ReferenceVelocity2,
+    ReferenceVelocity3,
+    EffectiveMass,
+    TauExt1,
+    TauExt2,
+    TauExt3,
+    TauExt4,
+    TauExt5,
+    TauExt6,
+    TauExt7,
+    ContactForce1,
+    ContactForce2,
+    ContactForce3,
     // Parameters.
     ControlPeriod,
     Gains,
@@ -99,6 +116,13 @@ pub enum Vr {
     RampTime,
     Restitution,
     EffectiveDuration,
+    MassExponent,
+    SpeedExponent,
+    ReferenceMass,
+    ReferenceSpeed,
+    ObserverGain,
+    ContactThreshold,
+    ContactDetection,
     PayloadMass,
     PayloadCom1,
     PayloadCom2,
@@ -312,6 +336,7 @@ const RAD: Option<&str> = Some("rad");
 const RAD_S: Option<&str> = Some("rad/s");
 const M: Option<&str> = Some("m");
 const NM: Option<&str> = Some("N.m");
+const N: Option<&str> = Some("N");
 const S: Option<&str> = Some("s");
 const M_S: Option<&str> = Some("m/s");
 const NM_RAD: Option<&str> = Some("N.m/rad");
@@ -321,6 +346,15 @@ const NMS_RAD: Option<&str> = Some("N.m.s/rad");
 pub const PRECISE_STIFFNESS: [f64; 7] = [600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0];
 /// The start values of the custom gains: the `precise` preset's K_d.
 pub const PRECISE_DAMPING: [f64; 7] = [50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0];
+
+const fn tau_ext(name: &'static str, vr: Vr) -> Variable {
+    output(
+        name,
+        vr,
+        NM,
+        "External joint torque estimated by the momentum observer (De Luca), like Franka's tau_ext_hat_filtered",
+    )
+}
 
 const fn stiffness(name: &'static str, vr: Vr, start: f64) -> Variable {
     parameter(
@@ -578,6 +612,28 @@ pub const VARIABLES: &[Variable] = &[
         S,
         "Wall-clock time the last step spent in the controller (diagnostic, not reproducible)",
     ),
+    output("reference.position[1]", Vr::ReferencePosition1, M, "Planner's tool position x, world frame"),
+    output("reference.position[2]", Vr::ReferencePosition2, M, "Planner's tool position y, world frame"),
+    output("reference.position[3]", Vr::ReferencePosition3, M, "Planner's tool position z, world frame"),
+    output("reference.velocity[1]", Vr::ReferenceVelocity1, M_S, "Planner's tool linear velocity x, world frame"),
+    output("reference.velocity[2]", Vr::ReferenceVelocity2, M_S, "Planner's tool linear velocity y, world frame"),
+    output("reference.velocity[3]", Vr::ReferenceVelocity3, M_S, "Planner's tool linear velocity z, world frame"),
+    output(
+        "effective_mass",
+        Vr::EffectiveMass,
+        Some("kg"),
+        "Effective mass 1/(n'Omega n) (eq. 11) along the current impact's normal, at its approach's start",
+    ),
+    tau_ext("tau_ext[1]", Vr::TauExt1),
+    tau_ext("tau_ext[2]", Vr::TauExt2),
+    tau_ext("tau_ext[3]", Vr::TauExt3),
+    tau_ext("tau_ext[4]", Vr::TauExt4),
+    tau_ext("tau_ext[5]", Vr::TauExt5),
+    tau_ext("tau_ext[6]", Vr::TauExt6),
+    tau_ext("tau_ext[7]", Vr::TauExt7),
+    output("contact.force[1]", Vr::ContactForce1, N, "Estimated contact force on the tool x, world frame: (J')+ tau_ext"),
+    output("contact.force[2]", Vr::ContactForce2, N, "Estimated contact force on the tool y, world frame: (J')+ tau_ext"),
+    output("contact.force[3]", Vr::ContactForce3, N, "Estimated contact force on the tool z, world frame: (J')+ tau_ext"),
     parameter(
         "control_period",
         Vr::ControlPeriod,
@@ -639,7 +695,56 @@ pub const VARIABLES: &[Variable] = &[
         Vr::EffectiveDuration,
         Kind::Real(Some(0.01)),
         S,
-        "Effective contact duration: impulse / peak force",
+        "Force-impulse map T(m, v) = effective_duration (m/reference_mass)^mass_exponent (v/reference_speed)^speed_exponent: impulse / peak force at the reference mass and speed",
+    ),
+    parameter(
+        "mass_exponent",
+        Vr::MassExponent,
+        Kind::Real(Some(0.0)),
+        None,
+        "Exponent of the effective mass in T(m, v) (linear spring 0.5, Hertz 0.4, MuJoCo 0)",
+    ),
+    parameter(
+        "speed_exponent",
+        Vr::SpeedExponent,
+        Kind::Real(Some(0.0)),
+        None,
+        "Exponent of the approach speed in T(m, v) (Hertz -0.2), at most 0.5",
+    ),
+    parameter(
+        "reference_mass",
+        Vr::ReferenceMass,
+        Kind::Real(Some(1.0)),
+        Some("kg"),
+        "Reference effective mass of T(m, v)",
+    ),
+    parameter(
+        "reference_speed",
+        Vr::ReferenceSpeed,
+        Kind::Real(Some(0.1)),
+        M_S,
+        "Reference approach speed of T(m, v)",
+    ),
+    parameter(
+        "observer.gain",
+        Vr::ObserverGain,
+        Kind::Real(Some(500.0)),
+        Some("1/s"),
+        "Bandwidth K_O of the momentum observer of tau_ext, at most 1/control_period",
+    ),
+    parameter(
+        "contact.threshold",
+        Vr::ContactThreshold,
+        Kind::Real(Some(1.0)),
+        N,
+        "Contact is detected when contact.force along impact.normal exceeds this",
+    ),
+    parameter(
+        "contact.detection",
+        Vr::ContactDetection,
+        Kind::Integer(Some(0)),
+        None,
+        "How contact ends an approach: 0 force (observer; needs fresh q, dq every control tick), 1 band (tool within 5 mm of the nominal surface and slowed), 2 either",
     ),
     parameter(
         "payload.mass",
@@ -703,6 +808,7 @@ pub(crate) const UNITS: &[(&str, [i32; 4], &str)] = &[
     ("N.s", [1, 1, -1, 0], "Impulse"),
     ("s", [0, 0, 1, 0], "Time"),
     ("kg", [1, 0, 0, 0], "Mass"),
+    ("1/s", [0, 0, -1, 0], "Frequency"),
 ];
 
 fn fnv1a(seed: u64, bytes: &[u8]) -> u64 {
@@ -808,6 +914,20 @@ mod tests {
         assert_eq!(real(Vr::RampTime), s.preconfiguration.ramp_time);
         assert_eq!(real(Vr::Restitution), s.material.restitution);
         assert_eq!(real(Vr::EffectiveDuration), s.material.effective_duration);
+        assert_eq!(real(Vr::MassExponent), s.material.mass_exponent);
+        assert_eq!(real(Vr::SpeedExponent), s.material.speed_exponent);
+        assert_eq!(real(Vr::ReferenceMass), s.material.reference_mass);
+        assert_eq!(real(Vr::ReferenceSpeed), s.material.reference_speed);
+        assert_eq!(real(Vr::ObserverGain), s.observer.gain);
+        assert_eq!(
+            real(Vr::ContactThreshold),
+            s.planner.contact_force_threshold
+        );
+        assert_eq!(
+            s.planner.contact_detection,
+            preimpact::plan::ContactDetection::Force
+        );
+        assert_eq!(Vr::ContactDetection.variable().kind, Kind::Integer(Some(0)));
         assert_eq!(s.payload, None);
         match Vr::ToolFrame.variable().kind {
             Kind::String(Some(frame)) => assert_eq!(frame, s.tool_frame),

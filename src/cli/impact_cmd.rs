@@ -36,12 +36,25 @@ pub struct ImpactArgs {
     #[arg(long, allow_negative_numbers = true, conflicts_with = "desired_force")]
     desired_impulse: Option<f64>,
     /// Also print the impulse and approach speed for this peak force [N], through the
-    /// force⇄impulse map impulse = force · --contact-duration.
+    /// force⇄impulse map impulse = force · T(m_eff, v) (see `ImpactMaterial`).
     #[arg(long, allow_negative_numbers = true)]
     desired_force: Option<f64>,
-    /// Effective contact duration T_eff = impulse / peak force [s] (see `preimpact identify`).
+    /// Effective contact duration T₀ = impulse / peak force at the reference mass and speed [s]
+    /// (see `preimpact identify`).
     #[arg(long, allow_negative_numbers = true, default_value_t = ImpactMaterial::wood().effective_duration)]
     contact_duration: f64,
+    /// Exponent of the effective mass in T(m, v) = T₀ (m/m_ref)^a (v/v_ref)^b.
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
+    mass_exponent: f64,
+    /// Exponent of the approach speed in T(m, v).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
+    speed_exponent: f64,
+    /// m_ref of T(m, v) [kg].
+    #[arg(long, allow_negative_numbers = true, default_value_t = 1.0)]
+    reference_mass: f64,
+    /// v_ref of T(m, v) [m/s].
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.1)]
+    reference_speed: f64,
     #[command(flatten)]
     robot: RobotArgs,
     /// Print one JSON object instead of text.
@@ -61,11 +74,16 @@ pub fn run_impact(a: ImpactArgs) -> Result<(), Box<dyn std::error::Error>> {
     let material = ImpactMaterial {
         restitution: finite("restitution", a.restitution)?,
         effective_duration: finite("contact-duration", a.contact_duration)?,
+        mass_exponent: finite("mass-exponent", a.mass_exponent)?,
+        speed_exponent: finite("speed-exponent", a.speed_exponent)?,
+        reference_mass: finite("reference-mass", a.reference_mass)?,
+        reference_speed: finite("reference-speed", a.reference_speed)?,
     };
     material.validate()?;
     let mut ws = ContactWorkspace::new(&model);
     let terms = compute_contact_terms(&model, &mut data, &mut ws, &q, &dq, frame)?;
     let imp = impulse(&terms, &normal, material.restitution)?;
+    let mass = 1.0 / imp.normal.dot(&(terms.omega * imp.normal));
     let mut jump = vec![0.0; n];
     velocity_jump_into(&ws, &imp, &mut jump)?;
     let mut out = json!({
@@ -76,7 +94,8 @@ pub fn run_impact(a: ImpactArgs) -> Result<(), Box<dyn std::error::Error>> {
         "normal_velocity": imp.normal_velocity,
         "approaching": imp.approaching,
         "impulse": imp.magnitude,
-        "peak_force": material.force_for_impulse(imp.magnitude),
+        "effective_mass": mass,
+        "peak_force": material.force_for_impulse(imp.magnitude, mass),
         "dq_jump": jump,
     });
     let desired = match (a.desired_impulse, a.desired_force) {
@@ -86,8 +105,9 @@ pub fn run_impact(a: ImpactArgs) -> Result<(), Box<dyn std::error::Error>> {
             if f < 0.0 {
                 return Err(format!("--desired-force is {f}; it must be ≥ 0 N").into());
             }
-            out["desired_impulse"] = json!(material.impulse_for_force(f));
-            Some(material.impulse_for_force(f))
+            let p = material.impulse_for_force(f, mass);
+            out["desired_impulse"] = json!(p);
+            Some(p)
         }
         (None, None) => None,
     };

@@ -185,6 +185,8 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
                 .chain((1..=n).map(|i| format!("q{i}")))
                 .chain((1..=n).map(|i| format!("tau{i}")))
                 .chain(["tool_z", "ref_z", "force", "phase", "beta", "w"].map(String::from))
+                .chain(["fhat_x", "fhat_y", "fhat_z"].map(String::from))
+                .chain((1..=n).map(|i| format!("tau_ext{i}")))
                 .collect();
             writeln!(f, "{}", head.join(","))?;
             Some(f)
@@ -198,7 +200,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut track_sq = 0.0;
     // Per impact: from the first contact force for 100 ms, the peak force and peak |τ_i|.
     let mut impacts: Vec<serde_json::Value> = Vec::new();
-    let mut window: Option<(f64, f64, Vec<f64>, f64)> = None;
+    let mut window: Option<(f64, f64, Vec<f64>, f64, f64)> = None;
     for k in 0..steps {
         let t = k as f64 * dt;
         let out = ctl.step(t, &sim.q, &sim.dq, &targets)?;
@@ -218,20 +220,23 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             d.reference_position[2],
             d.tool_position[2],
         );
+        let (fhat, tau_ext) = (d.contact_force, d.external_torque.clone());
         sim.advance(&tau, dt)?;
         let force = sim.take_peak_force();
         peak_force = peak_force.max(force);
         if window.is_none() && force > 0.0 {
-            window = Some((t, 0.0, vec![0.0; n], beta));
+            window = Some((t, 0.0, vec![0.0; n], beta, 0.0));
         }
-        if let Some((t0, f, tp, b)) = window.as_mut() {
+        if let Some((t0, f, tp, b, fe)) = window.as_mut() {
             *f = f.max(force);
+            *fe = fe.max(fhat[2]);
             for i in 0..n {
                 tp[i] = tp[i].max(tau[i].abs());
             }
             if t - *t0 >= 0.1 {
                 impacts.push(
-                    json!({"t": *t0, "peak_force": *f, "peak_abs_tau": tp.clone(), "beta": *b}),
+                    json!({"t": *t0, "peak_force": *f, "peak_force_estimate": *fe,
+                        "peak_abs_tau": tp.clone(), "beta": *b}),
                 );
                 window = None;
             }
@@ -243,6 +248,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             row.extend([tool_z, ref_z, sim.contact_force].map(|v| format!("{v:.6}")));
             row.push(phase.to_string());
             row.extend([beta, w].map(|v| format!("{v:.6e}")));
+            row.extend(fhat.iter().chain(&tau_ext).map(|v| format!("{v:.5}")));
             writeln!(f, "{}", row.join(","))?;
         }
     }

@@ -2,7 +2,10 @@
 //! pre-impact reconfiguration β·(eq. 16) + α·(eq. 17) at level 2, q̇* integrated into q*, and the
 //! joint impedance law (eq. 5).
 
-use super::{ClikErrorFrom, ImpedanceGains, Scenario, TorqueLimiter};
+use super::{
+    contact_force_estimate, ClikErrorFrom, ImpedanceGains, MomentumObserver, ObserverState,
+    Scenario, TorqueLimiter,
+};
 use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
 use crate::hqp::{DenseHqp, HqpProblem, LevelStatus};
 use crate::impact::{
@@ -76,6 +79,11 @@ pub struct ControllerState {
     pub predicted_impulse: f64,
     /// How often q* was reset to the measured q (tracking error above the limit).
     pub resyncs: u64,
+    /// Effective mass `1/(n̂ᵀ Ω n̂)` (eq. 11) along the current impact's normal, at q* when its
+    /// approach started [kg]; 0 before the first approach.
+    pub effective_mass: f64,
+    /// The external-torque observer.
+    pub observer: ObserverState,
     /// The impact-sequence planner.
     pub planner: Option<Planner>,
 }
@@ -105,6 +113,14 @@ pub struct Diagnostics {
     pub approach_speed: f64,
     /// Impulse eq. 10 predicts for it [N·s].
     pub predicted_impulse: f64,
+    /// Effective mass along its normal, `1/(n̂ᵀ Ω n̂)` (eq. 11) [kg].
+    pub effective_mass: f64,
+    /// Reference tool linear velocity of the planner, world frame [m/s].
+    pub reference_velocity: [f64; 3],
+    /// The momentum observer's estimate of the external joint torques r [N·m].
+    pub external_torque: Vec<f64>,
+    /// The contact force at the tool that explains r, `(Jᵀ)⁺ r`, world frame [N].
+    pub contact_force: [f64; 3],
     /// Status of each HQP level.
     pub hqp_status: Vec<LevelStatus>,
     /// Whether saturation or the rate limit changed τ.
@@ -137,6 +153,7 @@ pub struct Controller {
     hqp: DenseHqp,
     measure: MeasureWorkspace,
     contact: ContactWorkspace,
+    observer: MomentumObserver,
     jac: Matrix6xX<f64>,
     g: Vec<f64>,
     zeros: Vec<f64>,
@@ -211,6 +228,8 @@ impl Controller {
             w_ref: 0.0,
             predicted_impulse: 0.0,
             resyncs: 0,
+            effective_mass: 0.0,
+            observer: ObserverState::new(n),
             planner: None,
         };
         let out = StepOutput {
@@ -227,6 +246,10 @@ impl Controller {
                 phase: Phase::Hold,
                 approach_speed: 0.0,
                 predicted_impulse: 0.0,
+                effective_mass: 0.0,
+                reference_velocity: [0.0; 3],
+                external_torque: vec![0.0; n],
+                contact_force: [0.0; 3],
                 hqp_status: vec![LevelStatus::Optimal; 2],
                 torque_limited: false,
                 resynced: false,
@@ -236,6 +259,7 @@ impl Controller {
         Ok(Controller {
             measure: MeasureWorkspace::new(&model),
             contact: ContactWorkspace::new(&model),
+            observer: MomentumObserver::new(&model, &scenario.observer, scenario.control_period),
             jac: Matrix6xX::zeros(n),
             g: vec![0.0; n],
             zeros: vec![0.0; n],
@@ -310,11 +334,23 @@ impl Controller {
                 self.limiter.max[i]
             )));
         }
+        state.observer.validate(n)?;
         let (b0, b1, bt) = state.beta_ramp;
-        let scalars = [state.t, b0, b1, bt, state.w_ref, state.predicted_impulse];
-        if scalars.iter().any(|x| !x.is_finite()) || state.w_ref < 0.0 {
+        let scalars = [
+            state.t,
+            b0,
+            b1,
+            bt,
+            state.w_ref,
+            state.predicted_impulse,
+            state.effective_mass,
+        ];
+        if scalars.iter().any(|x| !x.is_finite()) || state.w_ref < 0.0 || state.effective_mass < 0.0
+        {
             return Err(Error::InvalidProblem(
-                "snapshot: t, the beta ramp, w_ref or the predicted impulse is not finite".into(),
+                "snapshot: t, the beta ramp, w_ref, the predicted impulse or the effective mass is \
+                 not finite (or negative)"
+                    .into(),
             ));
         }
         // β only ever moves between 0 and the scenario's β.
@@ -395,6 +431,10 @@ impl Controller {
         d.phase = Phase::Hold;
         d.approach_speed = 0.0;
         d.predicted_impulse = 0.0;
+        d.effective_mass = self.state.effective_mass;
+        d.reference_velocity = [0.0; 3];
+        d.external_torque.fill(0.0);
+        d.contact_force = [0.0; 3];
         d.hqp_status.fill(LevelStatus::Optimal);
         d.torque_limited = false;
         d.resynced = false;
@@ -447,6 +487,11 @@ impl Controller {
         for (c, v) in dq.iter().enumerate() {
             tool_twist += self.jac.column(c) * *v;
         }
+        // The momentum observer: τ_ext from this measurement and the torque of the period just
+        // ended; the contact force at the tool that explains it.
+        self.observer
+            .update(&self.model, &self.data, dq, &st.tau, &mut st.observer)?;
+        let contact_force = contact_force_estimate(&self.jac, &st.observer.residual);
         let first = !st.initialized;
         if first {
             st.initialized = true;
@@ -546,7 +591,8 @@ impl Controller {
             let Ok(terms) = compute_contact_terms(model, data, contact, q_star, zeros, tool) else {
                 return f64::NAN;
             };
-            let p = material.impulse_for_force(r.force);
+            let mass = 1.0 / r.normal.dot(&(terms.omega * r.normal));
+            let p = material.impulse_for_force(r.force, mass);
             let v = approach_speed_for_impulse(&terms, &r.normal, material.restitution, p)
                 .unwrap_or(f64::NAN);
             predicted = Some((terms, r.normal));
@@ -555,11 +601,13 @@ impl Controller {
         let tool_state = ToolState {
             position: tool_pose.translation,
             velocity: tool_twist.fixed_rows::<3>(0).into_owned(),
+            force: contact_force,
         };
         let reference = planner.update(t, &tool_state, &mut speed);
         if let Some((terms, normal)) = predicted {
             let nwn = normal.dot(&(terms.omega * normal));
             st.predicted_impulse = (1.0 + material.restitution) * reference.approach_speed / nwn;
+            st.effective_mass = 1.0 / nwn;
         }
 
         // Level 1: CLIK (eq. 4) with J(q*), e = x_d − x at q* or at the measured q.
@@ -663,6 +711,11 @@ impl Controller {
         d.phase = reference.phase;
         d.approach_speed = reference.approach_speed;
         d.predicted_impulse = st.predicted_impulse;
+        d.effective_mass = st.effective_mass;
+        d.reference_velocity
+            .copy_from_slice(&reference.twist.as_slice()[..3]);
+        d.external_torque.copy_from_slice(&st.observer.residual);
+        d.contact_force.copy_from_slice(contact_force.as_slice());
         d.torque_limited = limited;
         d.resynced = resynced;
         d.impacts = planner_counts(&st.planner);

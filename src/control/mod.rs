@@ -4,10 +4,12 @@
 
 mod controller;
 mod impedance;
+mod observer;
 mod scenario;
 
 pub use controller::{Controller, ControllerState, Diagnostics, StepOutput, Targets};
 pub use impedance::{ImpedanceGains, TorqueLimiter};
+pub use observer::{contact_force_estimate, MomentumObserver, ObserverSettings, ObserverState};
 pub use scenario::{
     CartesianLimits, ClikErrorFrom, ClikSettings, GainPreset, PayloadSpec,
     PreconfigurationSettings, Scenario, ScheduledImpact, TorqueSettings,

@@ -1,7 +1,7 @@
 //! A scenario: everything a [`super::Controller`] is built from, as JSON (serde). Unknown fields
 //! are errors; every field has a documented default, so `{}` is a valid scenario.
 
-use super::ImpedanceGains;
+use super::{ImpedanceGains, ObserverSettings};
 use crate::hqp::HqpSettings;
 use crate::impact::ImpactMaterial;
 use crate::plan::PlannerSettings;
@@ -37,8 +37,10 @@ pub struct Scenario {
     pub cartesian_limits: Option<CartesianLimits>,
     /// Restitution and force⇄impulse map of the surface. Default wood (e = 0.22).
     pub material: ImpactMaterial,
-    /// Impact-sequence timing and geometry.
+    /// Impact-sequence timing and geometry, and how contact is detected.
     pub planner: PlannerSettings,
+    /// The external-torque observer that estimates the contact force.
+    pub observer: ObserverSettings,
     /// HQP solver settings.
     pub hqp: HqpSettings,
     /// Torque saturation and rate limits.
@@ -66,6 +68,7 @@ impl Default for Scenario {
             cartesian_limits: Some(CartesianLimits::default()),
             material: ImpactMaterial::wood(),
             planner: PlannerSettings::default(),
+            observer: ObserverSettings::default(),
             hqp: HqpSettings::default(),
             torque: TorqueSettings::default(),
             max_tracking_error: 0.3,
@@ -382,6 +385,7 @@ impl Scenario {
         }
         self.material.validate()?;
         self.planner.validate()?;
+        self.observer.validate(self.control_period)?;
         self.hqp.validate()?;
         Ok(())
     }

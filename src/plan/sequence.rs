@@ -25,12 +25,35 @@ pub struct PlannerSettings {
     pub min_approach_speed: f64,
     /// See `min_approach_speed`.
     pub max_approach_speed: f64,
-    /// How far past the surface the reference may continue before the impact counts as missed
-    /// and the tool retreats [m]. Default 0.01.
+    /// How far past the nominal surface the reference may continue before the impact counts as
+    /// missed and the tool retreats [m]. Default 0.02 (a surface up to ~1.5 cm below the nominal
+    /// one is still found: the tool lags the reference).
     pub overshoot: f64,
-    /// Contact is detected when the tool is within this distance of the surface (or past it)
-    /// and its normal velocity has dropped below half the approach speed [m]. Default 0.005.
+    /// The band test: contact when the tool is within this distance of the nominal surface (or
+    /// past it) and its normal velocity has dropped below half the approach speed [m]. Default 0.005.
     pub contact_band: f64,
+    /// The force test: contact when the estimated contact force along the surface's outward
+    /// normal (the external-torque observer's, [`ToolState::force`]) exceeds this [N]. Default 1
+    /// (the force of a gentle touch rises at ~1 N/ms: a higher threshold is a later detection; free
+    /// motion in the built-in simulator stays below 0.01 N).
+    pub contact_force_threshold: f64,
+    /// Which of the two tests ends an approach. Default `force`.
+    pub contact_detection: ContactDetection,
+}
+
+/// Which test ends an approach as "contact" (see [`PlannerSettings`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ContactDetection {
+    /// The estimated force along the normal exceeds `contact_force_threshold`: finds the surface
+    /// wherever it is, and a stalled approach is no contact.
+    Force,
+    /// The geometric band test alone (for importers that cannot give a fresh q̇ every period,
+    /// which the observer needs): a surface more than `contact_band` above the nominal one is
+    /// never found, and an approach that stalls within the band counts as a contact.
+    Band,
+    /// Either test.
+    Either,
 }
 
 impl Default for PlannerSettings {
@@ -43,8 +66,10 @@ impl Default for PlannerSettings {
             impact_period: 3.0,
             min_approach_speed: 0.002,
             max_approach_speed: 0.25,
-            overshoot: 0.01,
+            overshoot: 0.02,
             contact_band: 0.005,
+            contact_force_threshold: 1.0,
+            contact_detection: ContactDetection::Force,
         }
     }
 }
@@ -62,6 +87,10 @@ impl PlannerSettings {
             ("planner.max_approach_speed", self.max_approach_speed),
             ("planner.overshoot", self.overshoot),
             ("planner.contact_band", self.contact_band),
+            (
+                "planner.contact_force_threshold",
+                self.contact_force_threshold,
+            ),
         ];
         for (what, v) in positive {
             if !(v.is_finite() && v > 0.0) {
@@ -130,6 +159,9 @@ pub struct ToolState {
     pub position: Vector3<f64>,
     /// Tool linear velocity, world frame [m/s].
     pub velocity: Vector3<f64>,
+    /// Estimated external force on the tool, world frame [N] (the controller's momentum
+    /// observer); zero where none is known.
+    pub force: Vector3<f64>,
 }
 
 /// What the tool should do now.
@@ -312,7 +344,13 @@ impl Planner {
             let ref_depth = -r.normal.dot(&(reference.translation - r.position));
             // In contact the surface stops the tool; without a surface it keeps following the
             // reference past it, which is a miss once the reference is `overshoot` deep.
-            let contact = height <= s.contact_band && vn > -0.5 * self.approach_speed;
+            let band = height <= s.contact_band && vn > -0.5 * self.approach_speed;
+            let force = r.normal.dot(&tool.force) > s.contact_force_threshold;
+            let contact = match s.contact_detection {
+                ContactDetection::Force => force,
+                ContactDetection::Band => band,
+                ContactDetection::Either => force || band,
+            };
             let missed = ref_depth >= s.overshoot;
             if contact || missed {
                 if contact {

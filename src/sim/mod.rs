@@ -129,6 +129,11 @@ impl RigidSim {
         frame_placement(&self.model, &self.data, self.tool).translation
     }
 
+    /// Replaces the table (or removes it), e.g. to raise it under a holding tool.
+    pub fn set_table(&mut self, table: Option<Table>) {
+        self.settings.table = table;
+    }
+
     /// The largest contact force since the last call, and resets it [N].
     pub fn take_peak_force(&mut self) -> f64 {
         std::mem::take(&mut self.peak_force)

@@ -154,6 +154,9 @@ def test_simulate_fmu_holds_then_starts_the_impact_sequence(
         stop_time=5.0,
         output_interval=H,
         input=signals,
+        # Open loop: q is held, so the momentum observer rightly sees a robot held against its
+        # torques (an external force) and would end the approach at once; the band test instead.
+        start_values={"contact.detection": 1},
     )
     t = result["time"]
     assert len(t) == 5001 and t[0] == 0.0 and abs(t[-1] - 5.0) < 1e-9, f"{len(t)} samples, {t[0]} .. {t[-1]}"

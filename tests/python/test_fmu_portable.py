@@ -1,6 +1,14 @@
 """The packaged FMUs carry everything they need: copied out of the build tree, with the
 repository's `target/` and `models/` hidden (a private mount namespace with empty tmpfs over them)
-and an empty environment, each one still runs under fmpy; its binary links only the C runtime.
+and an empty environment, each one still runs under fmpy; its binary links only the C runtime,
+and no newer glibc than 2.28.
+
+Why 2.28: an FMU is copied into other people's simulation tools, and those often run on
+long-supported enterprise or LTS systems. glibc 2.28 is that of RHEL 8 (Rocky, Alma and Oracle
+Linux 8) and Debian 10; Ubuntu 20.04 has 2.31. A binary linked on the build machine would need
+that machine's glibc (GLIBC_2.34 symbols when linked on Debian 12), which fails to load there.
+`cargo xtask fmu` therefore links the binary with cargo-zigbuild against glibc 2.28 (target
+`x86_64-unknown-linux-gnu.2.28`, see xtask/src/main.rs); this test keeps it that way.
 
 Hiding the tree proves the FMU reads its robot description from its own `resources/` and loads no
 file of the build. The namespace is a plain mount namespace where the test may make one (root with
@@ -32,8 +40,8 @@ ALLOWED_LIBRARIES = {
     "libdl.so.2",
     "librt.so.1",
 }
-# Debian 11 / Ubuntu 20.04 era: an FMU built here loads on machines some years older.
-MAX_GLIBC = (2, 34)
+# RHEL 8 / Debian 10 (Ubuntu 20.04 has 2.31): the glibc xtask links against (see the docstring).
+MAX_GLIBC = (2, 28)
 
 BINARY = {2: "binaries/linux64/PreImpact.so", 3: "binaries/x86_64-linux/PreImpact.so"}
 
@@ -65,7 +73,10 @@ def test_the_binary_links_only_the_c_runtime(tmp_path: Path, version: int) -> No
     versions = subprocess.run(["readelf", "-V", str(so)], capture_output=True, text=True, check=True).stdout
     glibc = {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_(\d+\.\d+(?:\.\d+)?)", versions)}
     assert glibc, "no GLIBC symbol versions found: the parse is broken"
-    assert max(glibc) <= MAX_GLIBC, f"needs GLIBC {max(glibc)}, more than {MAX_GLIBC}"
+    assert max(glibc) <= MAX_GLIBC, (
+        f"{so.name} needs GLIBC {max(glibc)}, more than {MAX_GLIBC}: package it with `cargo xtask fmu`,"
+        " which links with cargo-zigbuild against glibc 2.28"
+    )
     assert "RUNPATH" not in dynamic and "RPATH" not in dynamic, "the binary must not point into the build tree"
 
 

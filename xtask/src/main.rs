@@ -1,8 +1,11 @@
 //! Build tasks of the workspace (the cargo-xtask convention: `cargo xtask <task>`, an alias in
 //! `.cargo/config.toml`).
 //!
-//! `cargo xtask fmu [--passthrough] [--out-dir DIR]` builds `preimpact-fmu` in release and writes
-//! two FMUs from the one binary (it exports both the `fmi2*` and the `fmi3*` functions):
+//! `cargo xtask fmu [--passthrough] [--out-dir DIR]` builds `preimpact-fmu` in release with
+//! cargo-zigbuild for `x86_64-unknown-linux-gnu` linked against glibc 2.28 (so that it loads on
+//! RHEL 8 / Ubuntu 20.04 and later; cargo-zigbuild and zig come from `.venv`, see
+//! scripts/setup.sh), and writes two FMUs from the one binary (it exports both the `fmi2*` and the
+//! `fmi3*` functions):
 //! - `target/fmu/PreImpact.fmu`, FMI 2.0 Co-Simulation: `modelDescription.xml`,
 //!   `binaries/linux64/PreImpact.so`, `resources/panda.urdf`, `documentation/index.html`;
 //! - `target/fmu/PreImpact-fmi3.fmu`, FMI 3.0 Co-Simulation: the same with
@@ -120,27 +123,68 @@ fn generation_date(root: &Path) -> Result<String> {
     t.format(&format).map_err(|e| format!("time stamp: {e}"))
 }
 
+/// The Rust target the FMU binary is built for. Cargo names the output directory after it
+/// (`target/x86_64-unknown-linux-gnu/release/`).
+const TARGET: &str = "x86_64-unknown-linux-gnu";
+
+/// The newest glibc the binary may need: 2.28 is RHEL 8's and Debian 10's (Ubuntu 20.04 has 2.31),
+/// so the FMU loads on the machines simulation tools still run on. A plain `cargo build` links
+/// against the build machine's glibc (on Debian 12 the binary needed GLIBC_2.34); cargo-zigbuild
+/// links with zig against glibc stubs of this version instead. tests/python/test_fmu_portable.py
+/// checks it.
+const GLIBC: &str = "2.28";
+
+/// cargo-zigbuild and the Python that has zig (the `ziglang` package), both installed into the
+/// repository's `.venv` by scripts/setup.sh from the pins in requirements.txt.
+struct Zigbuild {
+    cargo_zigbuild: PathBuf,
+    python: PathBuf,
+}
+
+fn zigbuild(root: &Path) -> Result<Zigbuild> {
+    let bin = root.join(".venv/bin");
+    let z = Zigbuild {
+        cargo_zigbuild: bin.join("cargo-zigbuild"),
+        python: bin.join("python"),
+    };
+    for tool in [&z.cargo_zigbuild, &z.python] {
+        if !tool.is_file() {
+            return Err(format!(
+                "{} not found: the FMU binary is linked by cargo-zigbuild (with zig from the \
+                 `ziglang` package) against glibc {GLIBC}; run `bash scripts/setup.sh` to install \
+                 both into .venv",
+                tool.display()
+            ));
+        }
+    }
+    Ok(z)
+}
+
+/// Builds the cdylib with cargo-zigbuild for glibc [`GLIBC`] and returns its path.
 fn build_library(root: &Path, passthrough: bool) -> Result<PathBuf> {
-    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let mut cmd = Command::new(cargo);
-    cmd.current_dir(root).args([
-        "build",
-        "--release",
-        "--locked",
-        "-p",
-        "preimpact-fmu",
-        "--lib",
-    ]);
+    let z = zigbuild(root)?;
+    let mut cmd = Command::new(&z.cargo_zigbuild);
+    cmd.current_dir(root)
+        // cargo-zigbuild runs the cargo in $CARGO (the one running xtask). It looks for zig as
+        // `<python> -m ziglang` (default `python3` on PATH, which need not be the venv's), then
+        // as `zig` on PATH: name the venv's Python so that the pinned zig is the one used.
+        .env("CARGO_ZIGBUILD_PYTHON_PATH", &z.python)
+        .args(["zigbuild", "--release", "--locked", "--target"])
+        .arg(format!("{TARGET}.{GLIBC}"))
+        .args(["-p", "preimpact-fmu", "--lib"]);
     if passthrough {
         cmd.args(["--features", "passthrough"]);
     }
     let status = cmd
         .status()
-        .map_err(|e| format!("running cargo build: {e}"))?;
+        .map_err(|e| format!("running {}: {e}", z.cargo_zigbuild.display()))?;
     if !status.success() {
-        return Err(format!("cargo build of preimpact-fmu failed ({status})"));
+        return Err(format!(
+            "cargo-zigbuild build of preimpact-fmu failed ({status}); if it cannot find zig, \
+             run `bash scripts/setup.sh`"
+        ));
     }
-    let lib = target_dir(root).join("release/libpreimpact_fmu.so");
+    let lib = target_dir(root).join(format!("{TARGET}/release/libpreimpact_fmu.so"));
     if !lib.is_file() {
         return Err(format!("{} was not built", lib.display()));
     }

@@ -14,7 +14,7 @@ fn a_planned_impact_in_closed_loop() {
     let scenario = Scenario {
         payload: Some(preimpact::control::PayloadSpec {
             mass: 1.5,
-            com: [0.0, 0.0, 0.05],
+            com: [0.0, 0.0, 0.0],
             inertia: [[0.0; 3]; 3],
         }),
         schedule: vec![ScheduledImpact {
@@ -34,7 +34,7 @@ fn a_planned_impact_in_closed_loop() {
     data.set_payload(
         &model,
         tool,
-        Payload::point_mass(1.5, [0.0, 0.0, 0.05].into()),
+        Payload::point_mass(1.5, [0.0, 0.0, 0.0].into()),
     )
     .unwrap();
     let table = Table {

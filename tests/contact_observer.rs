@@ -218,3 +218,59 @@ fn an_observer_gain_beyond_the_control_rate_is_refused() {
     let err = Controller::new(sc).err().expect("refused").to_string();
     assert!(err.contains("observer.gain"), "{err}");
 }
+
+#[test]
+fn the_contact_point_is_where_the_scenario_puts_it() {
+    // A rotor face 12.5 mm beyond the TCP along tool z (the tool points down): the controller plans
+    // and watches that point, so an impact at the table's height touches the table with the face
+    // while the TCP stays 12.5 mm above it.
+    let mut sc = scenario(vec![impact_at(0.2, 20.0)]);
+    sc.contact_offset = [0.0, 0.0, 0.0125];
+    let dt = sc.control_period;
+    let mut ctl = Controller::new(sc).unwrap();
+    let model = ctl.model().clone();
+    let tcp = model.frame_id(preimpact::sample_models::PANDA_TCP).unwrap();
+    let face = model
+        .frame_id(&format!("{}_contact", preimpact::sample_models::PANDA_TCP))
+        .unwrap();
+    let mut data = Data::new(&model);
+    data.set_payload(&model, tcp, Payload::point_mass(MASS, [0.0; 3].into()))
+        .unwrap();
+    let table = Table {
+        height: NOMINAL,
+        ..Table::default()
+    };
+    let settings = SimSettings {
+        table: Some(table),
+        ..Default::default()
+    };
+    let mut sim = RigidSim::new(model.clone(), data, face, &READY, settings).unwrap();
+    let mut check = Data::new(&model);
+    let mut touched = None;
+    for k in 0..8000 {
+        let t = k as f64 * dt;
+        let out = ctl.step(t, &sim.q, &sim.dq, &Default::default()).unwrap();
+        let d = out.diagnostics.clone();
+        preimpact::algorithm::forward_kinematics(&model, &mut check, &sim.q).unwrap();
+        let p_tcp = preimpact::algorithm::frame_placement(&model, &check, tcp);
+        let p_face = p_tcp.act_point(&nalgebra::Vector3::new(0.0, 0.0, 0.0125));
+        for i in 0..3 {
+            assert!(
+                (d.tool_position[i] - p_face[i]).abs() < 1e-12,
+                "the controller's tool point is not the face"
+            );
+        }
+        let tau = out.tau.clone();
+        sim.advance(&tau, dt).unwrap();
+        if touched.is_none() && sim.take_peak_force() > 0.0 {
+            touched = Some((p_tcp.translation.z, p_face.z));
+        }
+    }
+    let (tcp_z, face_z) = touched.expect("the face never touched the table");
+    assert!(
+        (face_z - NOMINAL).abs() < 1e-3,
+        "face at {face_z} m on touching"
+    );
+    assert!((tcp_z - NOMINAL - 0.0125).abs() < 1e-3, "TCP at {tcp_z} m");
+    assert_eq!(ctl.output().diagnostics.impacts, (1, 0));
+}

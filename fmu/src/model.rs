@@ -120,6 +120,8 @@ pub struct Parameters {
     contact_threshold: f64,
     contact_detection: i32,
     #[serde(with = "any_f64")]
+    contact_offset: [f64; 3],
+    #[serde(with = "any_f64")]
     payload_mass: f64,
     #[serde(with = "any_f64")]
     payload_com: [f64; 3],
@@ -457,6 +459,9 @@ impl Model {
             ObserverGain => Slot::Real(&mut p.observer_gain),
             ContactThreshold => Slot::Real(&mut p.contact_threshold),
             ContactDetection => Slot::Integer(&mut p.contact_detection),
+            ContactOffset1 | ContactOffset2 | ContactOffset3 => {
+                Slot::Real(&mut p.contact_offset[vr.offset(ContactOffset1)])
+            }
             PayloadMass => Slot::Real(&mut p.payload_mass),
             PayloadCom1 | PayloadCom2 | PayloadCom3 => {
                 Slot::Real(&mut p.payload_com[vr.offset(PayloadCom1)])
@@ -983,6 +988,7 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
     s.material.reference_mass = p.reference_mass;
     s.material.reference_speed = p.reference_speed;
     s.observer.gain = p.observer_gain;
+    s.contact_offset = p.contact_offset;
     s.planner.contact_force_threshold = p.contact_threshold;
     s.planner.contact_detection = match p.contact_detection {
         0 => preimpact::plan::ContactDetection::Force,

@@ -153,7 +153,9 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         None if n == 7 => READY.to_vec(),
         None => return Err("--q0 is required for a model that is not the 7-joint Panda".into()),
     };
+    // The payload hangs at the tool frame; the table touches the contact point.
     let tool = model.frame_id(&scenario.tool_frame)?;
+    let contact = ctl.contact_frame();
     let mut data = Data::new(&model);
     if let Some(p) = &scenario.payload {
         let i = nalgebra::Matrix3::from_fn(|r, c| p.inertia[r][c]);
@@ -174,7 +176,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         }),
         ..Default::default()
     };
-    let mut sim = RigidSim::new(model, data, tool, &q0, settings)?;
+    let mut sim = RigidSim::new(model, data, contact, &q0, settings)?;
     let mut csv = match &a.csv {
         Some(p) => {
             let mut f = std::io::BufWriter::new(

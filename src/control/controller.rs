@@ -173,18 +173,19 @@ impl Controller {
     /// and checks the whole scenario.
     pub fn new(scenario: Scenario) -> Result<Controller, Error> {
         scenario.validate()?;
-        let model = match &scenario.urdf {
+        let mut model = match &scenario.urdf {
             Some(p) => Model::from_urdf(p)?,
             None => Model::from_urdf_str(sample_models::PANDA_URDF)?,
         };
         let n = model.nv;
-        let tool = model.frame_id(&scenario.tool_frame)?;
+        let mounted = model.frame_id(&scenario.tool_frame)?;
+        let tool = contact_frame(&mut model, mounted, scenario.contact_offset)?;
         let mut data = Data::new(&model);
         if let Some(p) = &scenario.payload {
             let i = Matrix3::from_fn(|r, c| p.inertia[r][c]);
             data.set_payload(
                 &model,
-                tool,
+                mounted,
                 Payload {
                     mass: p.mass,
                     com: Vector3::from(p.com),
@@ -281,6 +282,12 @@ impl Controller {
     /// The model the controller runs on.
     pub fn model(&self) -> &Model {
         &self.model
+    }
+
+    /// The frame the controller works at: the tool frame, or the contact point `contact_offset`
+    /// from it (a frame `<tool_frame>_contact` added to [`Controller::model`]).
+    pub fn contact_frame(&self) -> usize {
+        self.tool
     }
 
     /// The torque limits τ is saturated to [N·m] (the scenario's, else the URDF efforts).
@@ -721,6 +728,31 @@ impl Controller {
         d.impacts = planner_counts(&st.planner);
         Ok(&self.out)
     }
+}
+
+/// The frame the controller works at: `mounted` itself for a zero offset, else a new frame
+/// `<mounted>_contact` at `offset` in `mounted`'s axes (same orientation).
+fn contact_frame(model: &mut Model, mounted: usize, offset: [f64; 3]) -> Result<usize, Error> {
+    if offset.iter().any(|x| !x.is_finite()) {
+        return Err(Error::InvalidProblem(format!(
+            "contact_offset must be finite, got {offset:?}"
+        )));
+    }
+    if offset == [0.0; 3] {
+        return Ok(mounted);
+    }
+    let base = model.frames[mounted].clone();
+    let placement = base.placement.compose(&crate::spatial::Se3::new(
+        Matrix3::identity(),
+        Vector3::from(offset),
+    ));
+    model.frames.push(crate::multibody::Frame {
+        name: format!("{}_contact", base.name),
+        kind: crate::multibody::FrameKind::FixedJoint,
+        parent: base.parent,
+        placement,
+    });
+    Ok(model.frames.len() - 1)
 }
 
 fn planner_counts(p: &Option<Planner>) -> (u32, u32) {

@@ -20,7 +20,15 @@ pub struct Scenario {
     pub urdf: Option<PathBuf>,
     /// Tool frame: its origin is the contact point and its Jacobian enters CLIK and w. Default `panda_hand_tcp`.
     pub tool_frame: String,
-    /// Payload held by the tool frame (the paper's rotors: 0.75 kg, 1.5 kg). Default none.
+    /// The contact point in the tool frame [m]: where the tool (or the payload it holds) touches
+    /// the surface, e.g. the face of a rotor held at the TCP. The controller works at this point:
+    /// Ω (eq. 11) and the impulse (eq. 10), CLIK (eq. 4), w (eq. 12) and the contact force
+    /// estimate; an impact target is where this point meets the surface. Default the tool frame's
+    /// origin. For an offset along the impact normal Ω's normal component n̂ᵀΩn̂ equals the
+    /// origin's (the rotational part of the point's velocity, ω × r, is normal to n̂).
+    pub contact_offset: [f64; 3],
+    /// Payload held by the tool frame (the paper's rotors: 0.75 kg, 1.5 kg), its COM in the tool
+    /// frame (independent of `contact_offset`). Default none.
     pub payload: Option<PayloadSpec>,
     /// Joint impedance gains of eq. 5. Default `precise`.
     pub gains: GainPreset,
@@ -59,6 +67,7 @@ impl Default for Scenario {
             control_period: 0.001,
             urdf: None,
             tool_frame: crate::sample_models::PANDA_TCP.to_owned(),
+            contact_offset: [0.0; 3],
             payload: None,
             gains: GainPreset::Precise,
             clik: ClikSettings::default(),

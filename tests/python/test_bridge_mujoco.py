@@ -33,11 +33,18 @@ from bridge_support import (
 )
 from conftest import cli_json
 
-PAYLOAD = {"payload.mass": 0.75, "payload.com[1]": 0.0, "payload.com[2]": 0.0, "payload.com[3]": 0.0}
+# The node's rotor: COM at the tool frame, its face (the contact point) ROTOR_OVERHANG beyond it.
+PAYLOAD = {
+    "payload.mass": 0.75,
+    "payload.com[1]": 0.0,
+    "payload.com[2]": 0.0,
+    "payload.com[3]": 0.0,
+    "contact.offset[3]": ROTOR_OVERHANG,
+}
 # A progress line of the bridge: `<robot> <k>/<steps> t=<s> s rtf=<x>` (bridge/README.md).
 PROGRESS = re.compile(r"^\S+ [1-9]\d*/\d+ t=", re.M)
-# The impact target is where the tool frame is when the rotor's face touches the table.
-TARGET = [0.5, 0.0, TABLE_TOP + ROTOR_OVERHANG]
+# The impact target: where the rotor's face meets the table.
+TARGET = [0.5, 0.0, TABLE_TOP]
 
 
 def tool_position(q: list[float]) -> list[float]:

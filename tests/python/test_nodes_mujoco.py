@@ -222,7 +222,8 @@ def test_node_process_runs_against_a_fake_bridge(tmp_path: Path) -> None:
             assert len(rows) == steps and rows[-1]["source"] == "command"
             assert abs(float(rows[-1]["q4"]) - mn.READY_Q[3]) < 1e-6, "τ = g(q) holds the arm still"
             prow = plog.read_text().splitlines()
-            assert prow[0] == "t,tool_vz,fn" and len(prow) == 1 + steps * 10
+            assert prow[0] == "t,tool_vz,fn," + ",".join(f"tau_c{i}" for i in range(1, 8))
+            assert len(prow) == 1 + steps * 10
             assert json.loads(stats.read_text())["applied"] == steps
             # A second run, left by SIGTERM while the node waits for command 0: an error event, status 0.
             assert bridge.request("reset", "stopped")["ack"]

@@ -51,7 +51,7 @@ DEFAULT_PAYLOAD_MASS: Final = 0.75  # kg
 CONTACT_ZETA: Final = 0.67  # damping ratio for e ≈ 0.22 with a contact that cannot pull
 CONTACT_OMEGA: Final = 400.0  # rad/s: a 5.4 ms contact (4.3 ms at 500), resolved by a 0.1 ms step
 CONTACT_SOLIMP: Final = (0.99, 0.99, 0.001, 0.5, 2.0)
-SCENE_KEYS: Final = frozenset({"payload_mass"})
+SCENE_KEYS: Final = frozenset({"payload_mass", "contact_omega", "contact_zeta"})
 
 
 def contact_solref(omega: float = CONTACT_OMEGA, zeta: float = CONTACT_ZETA) -> tuple[float, float]:
@@ -142,7 +142,9 @@ class Scene:
     robot_geoms: frozenset[int]
 
 
-def build_scene(urdf: Path, physics_dt: float, payload_mass: float) -> Scene:
+def build_scene(
+    urdf: Path, physics_dt: float, payload_mass: float, solref: tuple[float, float] | None = None
+) -> Scene:
     spec = mujoco.MjSpec.from_file(str(urdf))
     spec.option.timestep = physics_dt
     spec.option.gravity = [0.0, 0.0, -9.81]
@@ -162,7 +164,7 @@ def build_scene(urdf: Path, physics_dt: float, payload_mass: float) -> Scene:
             trntype=mujoco.mjtTrn.mjTRN_JOINT,
             gear=[1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
         )
-    add_table(spec)
+    add_table(spec, solref)
     model = spec.compile()
     if model.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
         raise ValueError("the contact force sum assumes pyramidal friction cones")
@@ -183,6 +185,7 @@ class MujocoPlant:
         payload_mass: float = DEFAULT_PAYLOAD_MASS,
         q0: Sequence[float] = READY_Q,
         physics_log: Path | None = None,
+        physics_log_window_s: float = 0.0,
     ) -> None:
         self.urdf = urdf
         self.physics_dt = physics_dt
@@ -191,7 +194,9 @@ class MujocoPlant:
             raise ValueError(f"--physics-dt {physics_dt} s must be a whole number of ns")
         self.default_payload = payload_mass
         self.physics_log = physics_log
+        self.physics_log_window_s = physics_log_window_s
         self._payload = payload_mass
+        self._solref = contact_solref()
         self._build(payload_mass)
         if len(q0) != self.model.nq:
             raise ValueError(f"q0 has {len(q0)} values, the model {self.model.nq} joints")
@@ -204,7 +209,7 @@ class MujocoPlant:
         self._plog_rows = 0
 
     def _build(self, payload_mass: float) -> None:
-        self.scene = build_scene(self.urdf, self.physics_dt, payload_mass)
+        self.scene = build_scene(self.urdf, self.physics_dt, payload_mass, self._solref)
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self._scratch = mujoco.MjData(self.model)
@@ -237,16 +242,24 @@ class MujocoPlant:
         mass = config.scene.get("payload_mass", self.default_payload)
         if not isinstance(mass, int | float) or isinstance(mass, bool) or not math.isfinite(mass) or mass < 0:
             raise ConfigError(f"scene.payload_mass must be a number >= 0 kg, got {mass!r}")
+        contact = {"contact_omega": CONTACT_OMEGA, "contact_zeta": CONTACT_ZETA}
+        for key in contact:
+            value = config.scene.get(key, contact[key])
+            if not isinstance(value, int | float) or isinstance(value, bool) or not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"scene.{key} must be a number > 0, got {value!r}")
+            contact[key] = float(value)
         if config.step_ns % self.dt_ns != 0:
             raise ConfigError(f"step_ns {config.step_ns} is not a multiple of the physics step {self.dt_ns} ns")
-        if float(mass) != self._payload:
+        solref = contact_solref(contact["contact_omega"], contact["contact_zeta"])
+        if float(mass) != self._payload or solref != self._solref:
+            self._solref = solref
             self._build(float(mass))
         self.step_ns = config.step_ns
         self.substeps = config.step_ns // self.dt_ns
         self._steps = config.steps
         self._peak = np.zeros(config.steps)
         if self.physics_log is not None:
-            self._plog = np.zeros((config.steps * self.substeps, 3))
+            self._plog = np.zeros((config.steps * self.substeps, 3 + self.joints))
         self._plog_rows = 0
 
     def reset(self) -> tuple[FloatArray, FloatArray]:
@@ -289,7 +302,9 @@ class MujocoPlant:
             if logging:
                 mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self.scene.tcp, self._vel6, 0)
                 if self._plog_rows < len(self._plog):
-                    self._plog[self._plog_rows] = (t_before, self._vel6[5], self._f_normal)
+                    row = self._plog[self._plog_rows]
+                    row[:3] = (t_before, self._vel6[5], self._f_normal)
+                    row[3:] = d.qfrc_constraint  # Σ J_cᵀ f_c of that forward pass: the contacts' joint torques
                     self._plog_rows += 1
         if d.ncon > 0:
             self._contact_force()  # the state's force: at the end of the period, from mj_contactForce
@@ -317,10 +332,14 @@ class MujocoPlant:
         node.write_run_log(path, record, {"fn_peak": self._peak})
         if self.physics_log is not None:
             rows = self._plog[: self._plog_rows]
-            with self.physics_log.open("w") as out:
-                out.write("t,tool_vz,fn\n")
-                for t, vz, fn in rows.tolist():
-                    out.write(f"{t!r},{vz!r},{fn!r}\n")
+            if self.physics_log_window_s > 0 and len(rows):
+                # Only the substeps within the window of a contact (the log of a long run stays small).
+                touching = (rows[:, 2] > 0).astype(np.int64)
+                w = max(int(round(self.physics_log_window_s / self.physics_dt)), 1)
+                near = np.convolve(touching, np.ones(2 * w + 1, dtype=np.int64), mode="same") > 0
+                rows = rows[near]
+            head = ["t", "tool_vz", "fn", *(f"tau_c{i}" for i in range(1, self.joints + 1))]
+            np.savetxt(self.physics_log, rows, fmt="%.17g", delimiter=",", header=",".join(head), comments="")
 
     # -- contact ----------------------------------------------------------------------------------------
     def normal_force(self) -> float:
@@ -362,7 +381,18 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help=f"robot description (default {DEFAULT_URDF})")
     ap.add_argument("--payload-mass", type=float, default=DEFAULT_PAYLOAD_MASS, help="rotor mass, kg (0: none)")
     ap.add_argument("--physics-dt", type=float, default=1e-4, help="MuJoCo time step, s")
-    ap.add_argument("--physics-log", type=Path, default=None, help="t, tool z velocity, normal force per substep")
+    ap.add_argument(
+        "--physics-log",
+        type=Path,
+        default=None,
+        help="per substep: t, tool z velocity, normal force, the contacts' joint torques (qfrc_constraint)",
+    )
+    ap.add_argument(
+        "--physics-log-window-ms",
+        type=float,
+        default=0.0,
+        help="keep only the substeps within this of a contact (0: all)",
+    )
     ap.add_argument(
         "--q0",
         type=lambda s: [float(v) for v in s.split(",")],
@@ -375,7 +405,11 @@ def parser() -> argparse.ArgumentParser:
 def build(args: argparse.Namespace) -> MujocoPlant:
     if args.payload_mass < 0:
         raise ValueError(f"--payload-mass must be >= 0, got {args.payload_mass}")
-    return MujocoPlant(args.urdf, args.physics_dt, args.payload_mass, args.q0, args.physics_log)
+    if not (math.isfinite(args.physics_log_window_ms) and args.physics_log_window_ms >= 0):
+        raise ValueError(f"--physics-log-window-ms must be >= 0, got {args.physics_log_window_ms}")
+    return MujocoPlant(
+        args.urdf, args.physics_dt, args.payload_mass, args.q0, args.physics_log, args.physics_log_window_ms / 1e3
+    )
 
 
 def run(argv: Sequence[str] | None = None) -> int:

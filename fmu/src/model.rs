@@ -102,6 +102,7 @@ pub struct Parameters {
     beta: f64,
     #[serde(with = "any_f64")]
     ramp_time: f64,
+    measure: i32,
     #[serde(with = "any_f64")]
     restitution: f64,
     #[serde(with = "any_f64")]
@@ -450,6 +451,7 @@ impl Model {
             Alpha => Slot::Real(&mut p.alpha),
             Beta => Slot::Real(&mut p.beta),
             RampTime => Slot::Real(&mut p.ramp_time),
+            Measure => Slot::Integer(&mut p.measure),
             Restitution => Slot::Real(&mut p.restitution),
             EffectiveDuration => Slot::Real(&mut p.effective_duration),
             MassExponent => Slot::Real(&mut p.mass_exponent),
@@ -981,6 +983,15 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
     s.preconfiguration.alpha = p.alpha;
     s.preconfiguration.beta = p.beta;
     s.preconfiguration.ramp_time = p.ramp_time;
+    s.preconfiguration.measure = match p.measure {
+        0 => preimpact::control::PreconfigurationMeasure::Walker,
+        1 => preimpact::control::PreconfigurationMeasure::ImpactLoad,
+        m => {
+            return Err(ModelError::Invalid(format!(
+                "preconfiguration.measure: expected 0 (walker) or 1 (impact load), received {m}"
+            )))
+        }
+    };
     s.material.restitution = p.restitution;
     s.material.effective_duration = p.effective_duration;
     s.material.mass_exponent = p.mass_exponent;

@@ -114,6 +114,7 @@ pub enum Vr {
     Alpha,
     Beta,
     RampTime,
+    Measure,
     Restitution,
     EffectiveDuration,
     MassExponent,
@@ -685,6 +686,13 @@ pub const VARIABLES: &[Variable] = &[
         Kind::Real(Some(1.0)),
         S,
         "Duration of the smoothstep ramp of beta",
+    ),
+    parameter(
+        "preconfiguration.measure",
+        Vr::Measure,
+        Kind::Integer(Some(0)),
+        None,
+        "What level 2 improves with weight beta: 0 Walker's w, maximised (eq. 16, the paper's); 1 the limit-weighted joint torque per newton along impact.normal, minimised (beyond the paper)",
     ),
     parameter(
         "restitution",

@@ -4,7 +4,7 @@
 
 use super::{
     contact_force_estimate, ClikErrorFrom, ImpedanceGains, MomentumObserver, ObserverState,
-    Scenario, TorqueLimiter,
+    PreconfigurationMeasure, Scenario, TorqueLimiter,
 };
 use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
 use crate::hqp::{DenseHqp, HqpProblem, LevelStatus};
@@ -14,8 +14,9 @@ use crate::impact::{
 };
 use crate::plan::{ImpactRequest, Phase, Planner, ToolState};
 use crate::tasks::{
-    pose_error, velocity_bounds_into, write_clik_rows, write_damping_rows,
-    write_impact_measure_rows, write_midrange_rows, ClikTerms,
+    impact_load, pose_error, velocity_bounds_into, write_clik_rows, write_damping_rows,
+    write_impact_load_rows, write_impact_measure_rows, write_midrange_rows, ClikTerms,
+    ImpactLoadWorkspace,
 };
 use crate::{check, sample_models, Data, Error, Model, Payload};
 use nalgebra::{Matrix3, Matrix6xX, Vector3, Vector6};
@@ -75,6 +76,9 @@ pub struct ControllerState {
     pub next_scheduled: usize,
     /// `w` at the first step (normalisation of eq. 16), 0 until known.
     pub w_ref: f64,
+    /// The impact load ℓ at its first evaluation (its normalisation), 0 until known.
+    #[serde(default)]
+    pub load_ref: f64,
     /// Impulse predicted by eq. 10 for the current impact [N·s].
     pub predicted_impulse: f64,
     /// How often q* was reset to the measured q (tracking error above the limit).
@@ -152,6 +156,7 @@ pub struct Controller {
     problem: HqpProblem,
     hqp: DenseHqp,
     measure: MeasureWorkspace,
+    load: ImpactLoadWorkspace,
     contact: ContactWorkspace,
     observer: MomentumObserver,
     jac: Matrix6xX<f64>,
@@ -227,6 +232,7 @@ impl Controller {
             last_request: 0,
             next_scheduled: 0,
             w_ref: 0.0,
+            load_ref: 0.0,
             predicted_impulse: 0.0,
             resyncs: 0,
             effective_mass: 0.0,
@@ -259,6 +265,7 @@ impl Controller {
         };
         Ok(Controller {
             measure: MeasureWorkspace::new(&model),
+            load: ImpactLoadWorkspace::new(&model),
             contact: ContactWorkspace::new(&model),
             observer: MomentumObserver::new(&model, &scenario.observer, scenario.control_period),
             jac: Matrix6xX::zeros(n),
@@ -349,10 +356,14 @@ impl Controller {
             b1,
             bt,
             state.w_ref,
+            state.load_ref,
             state.predicted_impulse,
             state.effective_mass,
         ];
-        if scalars.iter().any(|x| !x.is_finite()) || state.w_ref < 0.0 || state.effective_mass < 0.0
+        if scalars.iter().any(|x| !x.is_finite())
+            || state.w_ref < 0.0
+            || state.load_ref < 0.0
+            || state.effective_mass < 0.0
         {
             return Err(Error::InvalidProblem(
                 "snapshot: t, the beta ramp, w_ref, the predicted impulse or the effective mass is \
@@ -635,17 +646,50 @@ impl Controller {
         };
         write_clik_rows(&mut l1.a, &mut l1.b, 0, &clik, 1.0);
         l1.linear.fill(0.0);
-        // Level 2: β · eq. 16 + α · eq. 17 + damping.
-        // With normalisation the row is eq. 16 for w/w_ref: both w and ∇w scale by 1/w_ref.
-        write_impact_measure_rows(
-            &mut l2.a,
-            &mut l2.b,
-            0,
-            self.measure.w * scale,
-            &self.measure.grad,
-            pc.horizon * scale,
-            beta,
-        );
+        // Level 2: β · eq. 16 (or the impact load) + α · eq. 17 + damping.
+        match pc.measure {
+            PreconfigurationMeasure::Walker => {
+                // With normalisation the row is eq. 16 for w/w_ref: w and ∇w scale by 1/w_ref.
+                write_impact_measure_rows(
+                    &mut l2.a,
+                    &mut l2.b,
+                    0,
+                    self.measure.w * scale,
+                    &self.measure.grad,
+                    pc.horizon * scale,
+                    beta,
+                );
+            }
+            PreconfigurationMeasure::ImpactLoad => {
+                // ℓ along the normal of the impact under way (or pending, or the inputs').
+                let given = Vector3::from(targets.impact_normal);
+                let normal = planner.normal().unwrap_or(if given.norm() > 1e-9 {
+                    given.normalize()
+                } else {
+                    Vector3::z()
+                });
+                impact_load(
+                    &self.model,
+                    &self.data,
+                    &self.measure.jacobian,
+                    self.tool,
+                    &normal,
+                    &self.limiter.max,
+                    &mut self.load,
+                )?;
+                if st.load_ref == 0.0 && self.load.value > 0.0 {
+                    st.load_ref = self.load.value;
+                }
+                let scale = if pc.normalize_measure && st.load_ref > 0.0 {
+                    1.0 / st.load_ref
+                } else {
+                    1.0
+                };
+                write_impact_load_rows(
+                    &mut l2.a, &mut l2.b, 0, &self.load, pc.horizon, scale, beta,
+                );
+            }
+        }
         write_midrange_rows(
             &mut l2.a,
             &mut l2.b,

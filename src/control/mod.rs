@@ -11,6 +11,6 @@ pub use controller::{Controller, ControllerState, Diagnostics, StepOutput, Targe
 pub use impedance::{ImpedanceGains, TorqueLimiter};
 pub use observer::{contact_force_estimate, MomentumObserver, ObserverSettings, ObserverState};
 pub use scenario::{
-    CartesianLimits, ClikErrorFrom, ClikSettings, GainPreset, PayloadSpec,
+    CartesianLimits, ClikErrorFrom, ClikSettings, GainPreset, PayloadSpec, PreconfigurationMeasure,
     PreconfigurationSettings, Scenario, ScheduledImpact, TorqueSettings,
 };

@@ -204,6 +204,19 @@ pub struct PreconfigurationSettings {
     /// the Panda is ~1e-4 in SI units, which would make β = 0.7 negligible next to α = 1).
     /// Default true.
     pub normalize_measure: bool,
+    /// Which measure level 2 improves with weight β. Default `walker` (the paper's eq. 16).
+    pub measure: PreconfigurationMeasure,
+}
+
+/// The measure of level 2's pre-configuration task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PreconfigurationMeasure {
+    /// Walker's dynamic impact measure w, maximised (eq. 12, 16): the paper's.
+    Walker,
+    /// The limit-weighted joint torque per newton along the impact normal,
+    /// `½ Σ ((J_vᵀ n̂)_i / τ_max,i)²`, minimised ([`crate::tasks::impact_load`]; beyond the paper).
+    ImpactLoad,
 }
 
 impl Default for PreconfigurationSettings {
@@ -216,6 +229,7 @@ impl Default for PreconfigurationSettings {
             activate_at: None,
             horizon: 1.0,
             normalize_measure: true,
+            measure: PreconfigurationMeasure::Walker,
         }
     }
 }

@@ -246,6 +246,11 @@ impl Planner {
         Ok(())
     }
 
+    /// The normal of the impact under way, else of the one pending, if any.
+    pub fn normal(&self) -> Option<Vector3<f64>> {
+        self.request.or(self.pending).map(|r| r.normal)
+    }
+
     /// The current phase.
     pub fn phase(&self) -> Phase {
         self.phase

@@ -3,6 +3,7 @@
 
 use crate::fmu_host::{install_logger, FmuError, FmuHost};
 use crate::protocol::{self, Pacing};
+use crate::record;
 use crate::robot::{serve, Progress, RobotSpec, Stepper};
 use crate::runfile::{RunFile, Timeouts};
 use crate::stats::{Outcome, RobotReport, RunReport};
@@ -77,6 +78,10 @@ pub struct RunArgs {
     /// Output options.
     #[command(flatten)]
     pub output: OutputArgs,
+    /// Write every FMU output at every step to DIR/<robot id>.fmu.csv (README, "Recording");
+    /// DIR is created if missing.
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
 }
 
 /// `preimpact-bridge echo`.
@@ -185,11 +190,20 @@ fn run(a: &RunArgs) -> AppResult {
         &a.zenoh.connect,
     )
     .map_err(|e| e.to_string())?;
+    // Before any zenoh session: a path that cannot be written is a bad command line.
+    let files: Vec<Option<_>> = match &a.record {
+        Some(dir) => record::create_files(dir, run.robots.iter().map(|r| r.id.as_str()))?
+            .into_iter()
+            .map(Some)
+            .collect(),
+        None => run.robots.iter().map(|_| None).collect(),
+    };
     install_logger();
     let robots: Vec<(RobotSpec, Factory)> = run
         .robots
         .iter()
-        .map(|robot| {
+        .zip(files)
+        .map(|(robot, file)| {
             let spec = RobotSpec {
                 id: robot.id.clone(),
                 step_ns: run.step_ns,
@@ -205,7 +219,10 @@ fn run(a: &RunArgs) -> AppResult {
             let factory: Factory = Box::new(move || {
                 let host = FmuHost::load(&fmu, &robot.id)
                     .map_err(|e| format!("robot {}: {e}", robot.id))?;
-                let s = FmuStepper::new(host, &robot, &damping)?;
+                let mut s = FmuStepper::new(host, &robot, &damping)?;
+                if let Some((path, file)) = file {
+                    s.record_to(file, path)?;
+                }
                 Ok(Box::new(s) as Box<dyn Stepper>)
             });
             (spec, factory)
@@ -284,7 +301,8 @@ fn serve_all(
                     }
                 };
                 if !go_rx.recv_timeout(SETUP_WAIT * 2).unwrap_or(false) {
-                    stepper.finish();
+                    // Another robot's set-up failed: that error is the one reported.
+                    let _ = stepper.finish();
                     return None;
                 }
                 Some(serve(&session, &spec, stepper.as_mut(), &STOP, &p, epoch))

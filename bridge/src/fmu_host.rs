@@ -99,7 +99,8 @@ pub enum VarType {
     Boolean,
     /// String.
     String,
-    /// Anything else (enumerations, small integers, binaries, clocks): not settable here.
+    /// Anything else (enumerations, small integers, binaries, clocks, FMI 3 arrays): not
+    /// settable or recordable here.
     Other,
 }
 
@@ -188,7 +189,10 @@ enum Inner {
 /// One Co-Simulation instance with the robot's variables looked up.
 pub struct FmuHost {
     inner: Inner,
-    vars: HashMap<String, Var>,
+    /// Every variable, in modelDescription order.
+    vars: Vec<Var>,
+    /// Name → index into `vars`.
+    by_name: HashMap<String, usize>,
     /// `q[1..n]`.
     q: Vec<u32>,
     /// `dq[1..n]`.
@@ -268,9 +272,15 @@ impl FmuHost {
                 peek.fmi_version
             )));
         };
+        let by_name = vars
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (v.name.clone(), i))
+            .collect();
         let mut host = Self {
             inner,
             vars,
+            by_name,
             q: Vec::new(),
             dq: Vec::new(),
             tau: Vec::new(),
@@ -278,7 +288,7 @@ impl FmuHost {
             initialized: false,
         };
         let n = (1..)
-            .take_while(|i| host.vars.contains_key(&format!("q[{i}]")))
+            .take_while(|i| host.by_name.contains_key(&format!("q[{i}]")))
             .count();
         if n == 0 {
             return Err(FmuError::UnknownVariable("q[1]".into()));
@@ -309,9 +319,15 @@ impl FmuHost {
 
     /// The variable `name`.
     pub fn var(&self, name: &str) -> Result<&Var, FmuError> {
-        self.vars
+        self.by_name
             .get(name)
+            .map(|&i| &self.vars[i])
             .ok_or_else(|| FmuError::UnknownVariable(name.to_owned()))
+    }
+
+    /// Every variable, in modelDescription order.
+    pub fn variables(&self) -> &[Var] {
+        &self.vars
     }
 
     /// The variable `name`, checked to have `causality` and `ty`.
@@ -585,6 +601,184 @@ impl FmuHost {
     }
 }
 
+/// One value read by [`FmuHost::read`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Value {
+    /// Real / Float64.
+    Float64(f64),
+    /// Float32.
+    Float32(f32),
+    /// Integer / Int32 / Int64.
+    Int(i64),
+    /// UInt32 / UInt64.
+    UInt(u64),
+    /// Boolean.
+    Boolean(bool),
+}
+
+/// The value-reference list of one type and its read buffer.
+#[derive(Debug, Clone, Default)]
+struct Group<T> {
+    vrs: Vec<u32>,
+    values: Vec<T>,
+    /// Whether the last read of this group succeeded (OK or Warning).
+    valid: bool,
+}
+
+impl<T: Default + Clone> Group<T> {
+    /// Adds `vr`; its index in the group.
+    fn push(&mut self, vr: u32) -> usize {
+        self.vrs.push(vr);
+        self.values.push(T::default());
+        self.vrs.len() - 1
+    }
+}
+
+/// Which group a variable of a [`Values`] set is in, and where.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Float64(usize),
+    Float32(usize),
+    Int32(usize),
+    Int64(usize),
+    UInt32(usize),
+    UInt64(usize),
+    Boolean(usize),
+}
+
+/// A fixed set of variables whose values [`FmuHost::read`] fetches with one get call per
+/// type: the value-reference lists and buffers are built once, a read allocates nothing.
+#[derive(Debug, Clone, Default)]
+pub struct Values {
+    slots: Vec<Slot>,
+    float64: Group<f64>,
+    float32: Group<f32>,
+    int32: Group<i32>,
+    int64: Group<i64>,
+    uint32: Group<u32>,
+    uint64: Group<u64>,
+    boolean: Group<bool>,
+    /// FMI 2's `fmi2Boolean` buffer for `boolean`.
+    boolean2: Vec<i32>,
+}
+
+impl Values {
+    /// The set of `vars`, in this order; String and Other variables are refused.
+    pub fn new<'a>(vars: impl IntoIterator<Item = &'a Var>) -> Result<Self, FmuError> {
+        let mut s = Self::default();
+        for v in vars {
+            let slot = match v.ty {
+                VarType::Float64 => Slot::Float64(s.float64.push(v.vr)),
+                VarType::Float32 => Slot::Float32(s.float32.push(v.vr)),
+                VarType::Int32 => Slot::Int32(s.int32.push(v.vr)),
+                VarType::Int64 => Slot::Int64(s.int64.push(v.vr)),
+                VarType::UInt32 => Slot::UInt32(s.uint32.push(v.vr)),
+                VarType::UInt64 => Slot::UInt64(s.uint64.push(v.vr)),
+                VarType::Boolean => Slot::Boolean(s.boolean.push(v.vr)),
+                VarType::String | VarType::Other => {
+                    return Err(FmuError::BadVariable {
+                        name: v.name.clone(),
+                        message: format!("type {:?} cannot be read as a number", v.ty),
+                    })
+                }
+            };
+            s.slots.push(slot);
+        }
+        s.boolean2 = vec![0; s.boolean.vrs.len()];
+        Ok(s)
+    }
+
+    /// Number of variables.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+
+    /// The `i`-th variable's value from the last read; `None` if its type's get call failed
+    /// (or none was made yet).
+    pub fn get(&self, i: usize) -> Option<Value> {
+        fn at<T: Copy>(g: &Group<T>, j: usize) -> Option<T> {
+            g.valid.then(|| g.values[j])
+        }
+        match self.slots[i] {
+            Slot::Float64(j) => at(&self.float64, j).map(Value::Float64),
+            Slot::Float32(j) => at(&self.float32, j).map(Value::Float32),
+            Slot::Int32(j) => at(&self.int32, j).map(|x| Value::Int(x.into())),
+            Slot::Int64(j) => at(&self.int64, j).map(Value::Int),
+            Slot::UInt32(j) => at(&self.uint32, j).map(|x| Value::UInt(x.into())),
+            Slot::UInt64(j) => at(&self.uint64, j).map(Value::UInt),
+            Slot::Boolean(j) => at(&self.boolean, j).map(Value::Boolean),
+        }
+    }
+
+    /// Marks every value as not read.
+    pub fn invalidate(&mut self) {
+        self.float64.valid = false;
+        self.float32.valid = false;
+        self.int32.valid = false;
+        self.int64.valid = false;
+        self.uint32.valid = false;
+        self.uint64.valid = false;
+        self.boolean.valid = false;
+    }
+}
+
+/// One get call for a non-empty group; marks it valid on OK / Warning.
+fn read_group<T>(g: &mut Group<T>, get: impl FnOnce(&[u32], &mut [T]) -> FmuStatus) -> FmuStatus {
+    if g.vrs.is_empty() {
+        return FmuStatus::Ok;
+    }
+    let s = get(&g.vrs, &mut g.values);
+    g.valid = s <= FmuStatus::Warning;
+    s
+}
+
+impl FmuHost {
+    /// Reads `values` with one get call per type present (allocation-free); the worst status.
+    /// A type whose call fails reads as `None` ([`Values::get`]). Not after Fatal.
+    pub fn read(&mut self, values: &mut Values) -> FmuStatus {
+        let Values {
+            float64,
+            float32,
+            int32,
+            int64,
+            uint32,
+            uint64,
+            boolean,
+            boolean2,
+            ..
+        } = values;
+        match &mut self.inner {
+            Inner::V2 { inst, .. } => {
+                let mut s = read_group(float64, |r, v| status2(inst.get_real(r, v)));
+                s = s.max(read_group(int32, |r, v| status2(inst.get_integer(r, v))));
+                s = s.max(read_group(boolean, |r, v| {
+                    let st = status2(inst.get_boolean(r, boolean2));
+                    for (b, x) in v.iter_mut().zip(boolean2.iter()) {
+                        *b = *x != 0;
+                    }
+                    st
+                }));
+                // FMI 2 has no other types (vars2 never makes them): those groups are empty.
+                s
+            }
+            Inner::V3 { inst, .. } => {
+                let mut s = read_group(float64, |r, v| status3(inst.get_float64(r, v)));
+                s = s.max(read_group(float32, |r, v| status3(inst.get_float32(r, v))));
+                s = s.max(read_group(int32, |r, v| status3(inst.get_int32(r, v))));
+                s = s.max(read_group(int64, |r, v| status3(inst.get_int64(r, v))));
+                s = s.max(read_group(uint32, |r, v| status3(inst.get_uint32(r, v))));
+                s = s.max(read_group(uint64, |r, v| status3(inst.get_uint64(r, v))));
+                s.max(read_group(boolean, |r, v| status3(inst.get_boolean(r, v))))
+            }
+        }
+    }
+}
+
 impl Drop for FmuHost {
     fn drop(&mut self) {
         let s = self.terminate();
@@ -594,7 +788,7 @@ impl Drop for FmuHost {
     }
 }
 
-fn vars2(md: &fmi::fmi2::schema::Fmi2ModelDescription) -> HashMap<String, Var> {
+fn vars2(md: &fmi::fmi2::schema::Fmi2ModelDescription) -> Vec<Var> {
     use fmi::fmi2::schema::{Causality as C, ScalarVariableElement as E};
     md.get_model_variables()
         .map(|v| {
@@ -611,50 +805,63 @@ fn vars2(md: &fmi::fmi2::schema::Fmi2ModelDescription) -> HashMap<String, Var> {
                 C::Output => Causality::Output,
                 _ => Causality::Other,
             };
-            (
-                v.name.clone(),
-                Var {
-                    name: v.name.clone(),
-                    vr: v.value_reference,
-                    ty,
-                    causality,
-                },
-            )
+            Var {
+                name: v.name.clone(),
+                vr: v.value_reference,
+                ty,
+                causality,
+            }
         })
         .collect()
 }
 
-fn vars3(md: &fmi::fmi3::schema::Fmi3ModelDescription) -> HashMap<String, Var> {
-    use fmi::fmi3::schema::{Causality as C, VariableType as T};
+fn vars3(md: &fmi::fmi3::schema::Fmi3ModelDescription) -> Vec<Var> {
+    use fmi::fmi3::schema::{ArrayableVariableTrait as _, Causality as C, Variable as V};
     md.model_variables
-        .iter_abstract()
+        .variables
+        .iter()
         .map(|v| {
-            let ty = match v.data_type() {
-                T::FmiFloat64 => VarType::Float64,
-                T::FmiFloat32 => VarType::Float32,
-                T::FmiInt32 => VarType::Int32,
-                T::FmiInt64 => VarType::Int64,
-                T::FmiUInt32 => VarType::UInt32,
-                T::FmiUInt64 => VarType::UInt64,
-                T::FmiBoolean => VarType::Boolean,
-                T::FmiString => VarType::String,
-                _ => VarType::Other,
+            // An array (a `Dimension`) holds several values under one value reference: the
+            // scalar calls here would pass too short a buffer.
+            let (ty, scalar) = match v {
+                V::Float64(x) => (VarType::Float64, x.dimensions().is_empty()),
+                V::Float32(x) => (VarType::Float32, x.dimensions().is_empty()),
+                V::Int32(x) => (VarType::Int32, x.dimensions().is_empty()),
+                V::Int64(x) => (VarType::Int64, x.dimensions().is_empty()),
+                V::UInt32(x) => (VarType::UInt32, x.dimensions().is_empty()),
+                V::UInt64(x) => (VarType::UInt64, x.dimensions().is_empty()),
+                V::Boolean(x) => (VarType::Boolean, x.dimensions().is_empty()),
+                V::String(x) => (VarType::String, x.dimensions().is_empty()),
+                _ => (VarType::Other, true),
             };
-            let causality = match v.causality() {
+            let a: &dyn fmi::fmi3::schema::AbstractVariableTrait = match v {
+                V::Int8(x) => x,
+                V::UInt8(x) => x,
+                V::Int16(x) => x,
+                V::UInt16(x) => x,
+                V::Int32(x) => x,
+                V::UInt32(x) => x,
+                V::Int64(x) => x,
+                V::UInt64(x) => x,
+                V::Float32(x) => x,
+                V::Float64(x) => x,
+                V::Boolean(x) => x,
+                V::String(x) => x,
+                V::Binary(x) => x,
+                V::Clock(x) => x,
+            };
+            let causality = match a.causality() {
                 C::Parameter | C::StructuralParameter => Causality::Parameter,
                 C::Input => Causality::Input,
                 C::Output => Causality::Output,
                 _ => Causality::Other,
             };
-            (
-                v.name().to_owned(),
-                Var {
-                    name: v.name().to_owned(),
-                    vr: v.value_reference(),
-                    ty,
-                    causality,
-                },
-            )
+            Var {
+                name: a.name().to_owned(),
+                vr: a.value_reference(),
+                ty: if scalar { ty } else { VarType::Other },
+                causality,
+            }
         })
         .collect()
 }

@@ -5,6 +5,7 @@
 //! - [`protocol`]: layout string, schema hash, binary messages, control messages;
 //! - [`runfile`]: the run file; [`schedule`]: its impacts and preconfigure changes;
 //! - [`fmu_host`]: FMI 2 / FMI 3 Co-Simulation through rust-fmi; [`stepper`]: what answers a state;
+//!   [`record`]: `run --record`, every FMU output at every step;
 //! - [`robot`]: one robot's handshake and step loop; [`stats`]: the statistics;
 //! - [`zconfig`]: the zenoh configuration; [`app`]: the `run` / `echo` / `layout` commands.
 
@@ -13,6 +14,7 @@
 pub mod app;
 pub mod fmu_host;
 pub mod protocol;
+pub mod record;
 pub mod robot;
 pub mod runfile;
 pub mod schedule;

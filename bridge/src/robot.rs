@@ -71,8 +71,19 @@ pub trait Stepper {
     /// Answers `state`: set its inputs (and the schedule's due at its `t_ns`), step from
     /// `t_prev_ns` to `state.t_ns` if later, write τ into `tau`.
     fn step(&mut self, state: &State, t_prev_ns: i64, tau: &mut [f64]) -> Answer;
-    /// Terminates the FMU (idempotent).
-    fn finish(&mut self);
+    /// Whether [`Stepper::record`] writes anything (`run --record`).
+    fn records(&self) -> bool {
+        false
+    }
+    /// Writes the row of the state just answered, whose step had `status` (README,
+    /// "Recording"). Called after its command was published (or withheld); an error ends the
+    /// run as failed.
+    fn record(&mut self, _state: &State, _status: FmuStatus) -> Result<(), String> {
+        Ok(())
+    }
+    /// Flushes the recording and terminates the FMU (idempotent: later calls do nothing); the
+    /// recording's flush error, if any.
+    fn finish(&mut self) -> Result<(), String>;
 }
 
 /// Progress shared with the main thread's progress line.
@@ -437,6 +448,8 @@ struct Counters {
     statuses: Statuses,
     service: Samples,
     cycle: Samples,
+    /// Duration of each `--record` row (read, format, buffered write).
+    record: Samples,
     gaps: u64,
     state_timeouts: u64,
 }
@@ -456,6 +469,11 @@ pub fn serve(
         statuses: Statuses::default(),
         service: Samples::with_capacity(usize::try_from(spec.steps).unwrap_or(usize::MAX)),
         cycle: Samples::with_capacity(usize::try_from(spec.steps).unwrap_or(usize::MAX)),
+        record: Samples::with_capacity(if stepper.records() {
+            usize::try_from(spec.steps).unwrap_or(usize::MAX)
+        } else {
+            0
+        }),
         gaps: 0,
         state_timeouts: 0,
     };
@@ -468,7 +486,15 @@ pub fn serve(
         }
         Err(e) => (Err(e), None),
     };
-    stepper.finish();
+    // Every end of a run passes here: the recording is flushed (README, "Recording").
+    let result = match (result, stepper.finish()) {
+        (Ok(()), Err(f)) => Err(end(Outcome::Failed, f)),
+        (Err(mut e), Err(f)) => {
+            e.reason = format!("{}; {f}", e.reason);
+            Err(e)
+        }
+        (r, Ok(())) => r,
+    };
     progress.done.store(true, Ordering::Relaxed);
     let mut report = RobotReport::new(&spec.id, Outcome::Completed);
     if let Err(e) = result {
@@ -480,6 +506,7 @@ pub fn serve(
     report.statuses = c.statuses;
     report.service_us = c.service.percentiles();
     report.cycle_us = c.cycle.percentiles();
+    report.record_us = stepper.records().then(|| c.record.percentiles());
     report.gaps = c.gaps;
     report.state_timeouts = c.state_timeouts;
     if let Some(link) = link {
@@ -509,9 +536,12 @@ fn run(
             Ok(())
         }
         Err(e) if e.outcome == Outcome::Lost => Err(e),
-        Err(e) => {
-            // Interrupted or failed: stop the FMU first, then tell the simulator.
-            stepper.finish();
+        Err(mut e) => {
+            // Interrupted or failed: stop the FMU (and flush the recording) first, then tell
+            // the simulator.
+            if let Err(f) = stepper.finish() {
+                e.reason = format!("{}; {f}", e.reason);
+            }
             let wait = SHUTDOWN_WAIT.min(Duration::from_nanos(spec.timeouts.connect_ns));
             // Ctrl-C may have set the flag; let this one bounded exchange through.
             link.ignore_stop = true;
@@ -716,6 +746,15 @@ fn steps(
         }
         progress.steps.store(c.steps, Ordering::Relaxed);
         progress.t_ns.store(state.t_ns, Ordering::Relaxed);
+        // After the command is out (safety first): a write error fails the run from here.
+        let recorded = if stepper.records() {
+            let started = Instant::now();
+            let r = stepper.record(&state, answer.status);
+            c.record.push(duration_ns(started.elapsed()));
+            r
+        } else {
+            Ok(())
+        };
         if answer.status.is_error() {
             return Err(end(
                 Outcome::Failed,
@@ -727,6 +766,7 @@ fn steps(
                 ),
             ));
         }
+        recorded.map_err(|e| end(Outcome::Failed, e))?;
     }
 }
 

@@ -159,6 +159,9 @@ pub struct RobotReport {
     pub service_us: Percentiles,
     /// Command published → next state received, µs.
     pub cycle_us: Percentiles,
+    /// Writing one `--record` row (after the command is published), µs; only with `--record`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub record_us: Option<Percentiles>,
     /// Discarded messages.
     pub discarded: Discarded,
     /// States skipped over (a `k` beyond the next expected one), counted per missing state.
@@ -181,6 +184,7 @@ impl RobotReport {
             statuses: Statuses::default(),
             service_us: Percentiles::default(),
             cycle_us: Percentiles::default(),
+            record_us: None,
             discarded: Discarded::default(),
             gaps: 0,
             state_timeouts: 0,

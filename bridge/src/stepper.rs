@@ -3,6 +3,7 @@
 
 use crate::fmu_host::{Causality, FmuError, FmuHost, FmuStatus, Var, VarType};
 use crate::protocol::State;
+use crate::record::Recorder;
 use crate::robot::{Answer, Stepper};
 use crate::runfile::Robot;
 use crate::schedule::{Action, Schedule};
@@ -24,6 +25,8 @@ pub struct FmuStepper {
     preconfigure: Option<Var>,
     /// The value `impact.request` has now (read after initialization).
     request: i64,
+    /// `run --record`.
+    recorder: Option<Recorder>,
     /// Set once the host was terminated.
     finished: bool,
 }
@@ -83,8 +86,20 @@ impl FmuStepper {
             impact,
             preconfigure,
             request: 0,
+            recorder: None,
             finished: false,
         })
+    }
+
+    /// Records every step into `file` (README, "Recording"; `path` names it in messages):
+    /// writes the header now, so a file that cannot be written fails before the run.
+    pub fn record_to(
+        &mut self,
+        file: std::fs::File,
+        path: std::path::PathBuf,
+    ) -> Result<(), String> {
+        self.recorder = Some(Recorder::new(&self.host, file, path)?);
+        Ok(())
     }
 
     /// Applies the actions due at `t_ns`; the worst status of their calls.
@@ -173,14 +188,28 @@ impl Stepper for FmuStepper {
         }
     }
 
-    fn finish(&mut self) {
-        if !self.finished {
-            self.finished = true;
-            let s = self.host.terminate();
-            if s > FmuStatus::Warning {
-                log::warn!("fmiTerminate returned {s:?}");
-            }
+    fn records(&self) -> bool {
+        self.recorder.is_some()
+    }
+
+    fn record(&mut self, state: &State, status: FmuStatus) -> Result<(), String> {
+        match &mut self.recorder {
+            Some(r) => r.record(&mut self.host, state.k, state.t_ns, status),
+            None => Ok(()),
         }
+    }
+
+    fn finish(&mut self) -> Result<(), String> {
+        if self.finished {
+            return Ok(());
+        }
+        self.finished = true;
+        let flushed = self.recorder.as_mut().map_or(Ok(()), Recorder::flush);
+        let s = self.host.terminate();
+        if s > FmuStatus::Warning {
+            log::warn!("fmiTerminate returned {s:?}");
+        }
+        flushed
     }
 }
 
@@ -208,5 +237,7 @@ impl Stepper for ZeroStepper {
         }
     }
 
-    fn finish(&mut self) {}
+    fn finish(&mut self) -> Result<(), String> {
+        Ok(())
+    }
 }

@@ -1,7 +1,8 @@
 //! The `preimpact-bridge` command line without a simulator: `layout` prints the canonical layout
 //! and schema hash (what the Python codec is tested against), and every bad input — command
-//! line, run file, FMU path, FMU variable names and types, zenoh configuration — exits 1 with
-//! exactly one `error:` line and nothing on stdout.
+//! line, run file, FMU path, FMU variable names and types, zenoh configuration, `--record` files
+//! that cannot be opened or written — exits 1 with exactly one `error:` line and nothing on
+//! stdout.
 
 mod common;
 
@@ -110,6 +111,52 @@ fn bad_inputs_exit_1_with_one_error_line() {
     one_error(&args, "gains");
     one_error(&["echo", "--robot", "a/b"], "a/b");
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn record_files_that_cannot_be_opened_or_written_exit_1() {
+    let dir = temp_dir("clirec");
+    let fmu = fmu_path("PreImpact.fmu");
+    let run = dir.join("run.json");
+    std::fs::write(
+        &run,
+        format!(
+            r#"{{"fmu": {fmu:?}, "step_ns": 1000000, "steps": 10,
+                "timeouts": {{"connect_ns": 100000000}}, "robots": [{{"id": "r"}}]}}"#
+        ),
+    )
+    .expect("write");
+    let run = run.display().to_string();
+    // The robot's file is a directory: it cannot be opened.
+    let busy = dir.join("busy");
+    let busy_file = busy.join("r.fmu.csv");
+    std::fs::create_dir_all(&busy_file).expect("mkdir");
+    // The robot's file is the full device: it opens, its header cannot be written.
+    let full = dir.join("full");
+    std::fs::create_dir_all(&full).expect("mkdir");
+    let full_file = full.join("r.fmu.csv");
+    std::os::unix::fs::symlink("/dev/full", &full_file).expect("symlink");
+    let cases = [(busy, busy_file), (full, full_file)].map(|(d, file)| {
+        let d = d.display().to_string();
+        let args = [
+            "run",
+            "--run-file",
+            &run,
+            "--record",
+            &d,
+            "--listen",
+            "tcp/127.0.0.1:0",
+        ];
+        (bridge(&args), file.display().to_string())
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    for ((code, out, err), file) in cases {
+        assert_eq!(code, Some(1), "{file}: stderr {err}");
+        assert!(out.is_empty(), "{file}: stdout {out}");
+        let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+        assert_eq!(errors.len(), 1, "{err}");
+        assert!(errors[0].contains(&file), "{err}");
+    }
 }
 
 #[test]

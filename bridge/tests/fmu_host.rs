@@ -146,6 +146,6 @@ fn the_stepper_applies_a_scheduled_impact_request() {
             assert_eq!(a.stepped, k > 0, "the first state only sets inputs");
             t_prev = state.t_ns;
         }
-        s.finish();
+        s.finish().expect("no recording, nothing to flush");
     }
 }

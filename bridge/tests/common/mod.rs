@@ -477,3 +477,66 @@ pub fn write_run_file(dir: &Path, robot: &str, steps: u64, extra_timeouts: &str)
     std::fs::write(&path, run).expect("write run file");
     path
 }
+
+/// The names of the FMU's outputs in modelDescription order, and the number of String outputs
+/// among them, by a plain text scan of `modelDescription.xml` (independent of the bridge's
+/// parsing): every element inside `<ModelVariables>` with `causality="output"` — FMI 2's
+/// `<ScalarVariable>`, FMI 3's `<Float64>`, `<Int32>`, …
+pub fn fmu_outputs(file: &str) -> (Vec<String>, usize) {
+    use fmi::traits::FmiImport as _;
+    let path = fmu_path(file);
+    // rust-fmi only unzips here; the XML is read as text.
+    let version = fmi::import::peek_descr_path(&path)
+        .expect("modelDescription")
+        .fmi_version;
+    let xml = if version.starts_with("2.") {
+        let i: fmi::fmi2::import::Fmi2Import = fmi::import::from_path(&path).expect("unzip");
+        std::fs::read_to_string(i.archive_path().join("modelDescription.xml"))
+    } else {
+        let i: fmi::fmi3::import::Fmi3Import = fmi::import::from_path(&path).expect("unzip");
+        std::fs::read_to_string(i.archive_path().join("modelDescription.xml"))
+    }
+    .expect("read modelDescription.xml");
+    let start = xml.find("<ModelVariables>").expect("<ModelVariables>");
+    let end = xml.find("</ModelVariables>").expect("</ModelVariables>");
+    let body = &xml[start..end];
+    let attr = |tag: &str, key: &str| -> Option<String> {
+        let at = tag.find(&format!(" {key}=\""))? + key.len() + 3;
+        let len = tag[at..].find('"')?;
+        Some(
+            tag[at..at + len]
+                .replace("&lt;", "<")
+                .replace("&gt;", ">")
+                .replace("&quot;", "\"")
+                .replace("&apos;", "'")
+                .replace("&amp;", "&"),
+        )
+    };
+    let mut names = Vec::new();
+    let mut strings = 0;
+    // Each element (FMI 2: the ScalarVariable and its type child up to the closing tag).
+    let mut rest = body;
+    while let Some(open) = rest.find('<') {
+        rest = &rest[open + 1..];
+        let close = rest.find('>').expect("a closed tag");
+        let tag = &rest[..close];
+        if !tag.starts_with('/') && attr(tag, "causality").as_deref() == Some("output") {
+            let kind = tag.split_whitespace().next().unwrap_or("");
+            let is_string = if kind == "ScalarVariable" {
+                // FMI 2: the type is the first child element.
+                rest[close..]
+                    .trim_start_matches(|c: char| c == '>' || c.is_whitespace())
+                    .starts_with("<String")
+            } else {
+                kind == "String"
+            };
+            if is_string {
+                strings += 1;
+            } else {
+                names.push(attr(tag, "name").expect("a name"));
+            }
+        }
+        rest = &rest[close..];
+    }
+    (names, strings)
+}

@@ -2,10 +2,11 @@
 //! input exits non-zero with one `error:` line naming the problem.
 
 mod common;
-use common::{list, numbers, run_err, run_json};
+use common::{list, numbers, run, run_err, run_json};
 use nalgebra::Vector3;
 use preimpact::impact::{
-    compute_contact_terms, impact_measure_at, impulse, ContactWorkspace, MeasureWorkspace,
+    compute_contact_terms, identify, impact_measure_at, impulse, read_impact_file,
+    ContactWorkspace, ImpactFile, MeasureWorkspace,
 };
 use preimpact::{sample_models, Data};
 
@@ -89,6 +90,154 @@ fn identify_reads_a_table() {
     .unwrap();
     let e = run_err(&["identify", f.to_str().unwrap()]);
     assert!(e.contains(":2:") && e.contains("twenty"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A table `v_before,v_after,peak_force,impulse,m_eff` of impacts on a power law
+/// T = 3 ms (m/6)^0.4 (v/0.01)^-0.2 with a ±1 % deterministic wobble, e = 0.25, in a 3 × 3 grid.
+fn power_law_table() -> String {
+    let mut text = String::from("v_before,v_after,peak_force,impulse,m_eff\n");
+    let mut k = 0.0;
+    for m in [4.0, 6.0, 8.5] {
+        for v in [0.005, 0.01, 0.02] {
+            k += 1.0;
+            let impulse = 1.25 * m * v;
+            let t = 0.003
+                * (m / 6.0f64).powf(0.4)
+                * (v / 0.01f64).powf(-0.2)
+                * (1.0 + 0.01 * f64::sin(k));
+            text += &format!("{},{},{},{impulse},{m}\n", -v, 0.25 * v, impulse / t);
+        }
+    }
+    text
+}
+
+#[test]
+fn identify_fits_the_map_and_prints_the_librarys_fields() {
+    let dir = std::env::temp_dir().join(format!("preimpact-identify-map-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("impacts.csv");
+    std::fs::write(&f, power_law_table()).unwrap();
+    let out = run_json(&["identify", f.to_str().unwrap(), "--json"]);
+    let ImpactFile::Table(samples) = read_impact_file(&f).unwrap() else {
+        panic!("a table");
+    };
+    let id = identify(&samples).unwrap();
+    // Every field of the library's answer, under its own name, with the same value.
+    let serde_json::Value::Object(lib) = serde_json::to_value(&id).unwrap() else {
+        panic!("an object");
+    };
+    for key in [
+        "restitution",
+        "restitution_spread",
+        "effective_duration",
+        "effective_duration_spread",
+        "mass_exponent",
+        "speed_exponent",
+        "reference_mass",
+        "reference_speed",
+        "mass_exponent_identified",
+        "speed_exponent_identified",
+        "mass_exponent_std_error",
+        "speed_exponent_std_error",
+        "duration_fit_rms",
+        "impacts",
+        "rejected",
+        "notes",
+        "samples",
+    ] {
+        assert!(lib.contains_key(key), "the library has no {key}");
+        assert_eq!(out.get(key), lib.get(key), "{key}");
+    }
+    assert_eq!(
+        out.len(),
+        lib.len() + 1,
+        "the library's fields and `material`"
+    );
+    assert_eq!(
+        out["material"],
+        serde_json::to_value(id.material().unwrap()).unwrap()
+    );
+    assert!((out["mass_exponent"].as_f64().unwrap() - 0.4).abs() < 0.03);
+    assert!((out["speed_exponent"].as_f64().unwrap() + 0.2).abs() < 0.03);
+    assert_eq!(out["samples"].as_array().unwrap().len(), 9);
+    assert_eq!(out["samples"][8]["effective_mass"].as_f64(), Some(8.5));
+    assert!((out["samples"][0]["restitution"].as_f64().unwrap() - 0.25).abs() < 1e-12);
+    // The text form carries the same fields, one per line, and one row per impact.
+    let text = run(&["identify", f.to_str().unwrap()]);
+    assert!(text.status.success());
+    let text = String::from_utf8(text.stdout).unwrap();
+    for key in lib.keys().filter(|k| *k != "samples") {
+        assert!(
+            text.lines().any(|l| l.starts_with(&format!("{key}: "))),
+            "{key}: {text}"
+        );
+    }
+    assert!(text.lines().any(|l| l.starts_with("material: ")), "{text}");
+    let rows: Vec<&str> = text
+        .lines()
+        .skip_while(|l| !l.starts_with("samples: "))
+        .skip(1)
+        .collect();
+    assert_eq!(rows.len(), 9, "{text}");
+    assert!(
+        rows[8].trim().split(',').nth(4) == Some("8.5"),
+        "{}",
+        rows[8]
+    );
+    // Without the m_eff column: a = 0, flagged, and the reason printed.
+    let plain: String = power_law_table()
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_owned() + "\n")
+        .collect();
+    std::fs::write(&f, plain).unwrap();
+    let out = run_json(&["identify", f.to_str().unwrap(), "--json"]);
+    assert_eq!(out["mass_exponent_identified"], false);
+    assert_eq!(out["mass_exponent"].as_f64(), Some(0.0));
+    assert_eq!(out["reference_mass"].as_f64(), Some(1.0));
+    assert!(
+        out["notes"][0].as_str().unwrap().contains("m_eff"),
+        "{:?}",
+        out["notes"]
+    );
+    assert!(out["samples"][0]["effective_mass"].is_null());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn identify_errors_are_one_line_naming_the_problem() {
+    let dir = std::env::temp_dir().join(format!("preimpact-identify-err-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("impacts.csv");
+    std::fs::write(
+        &f,
+        "v_before,v_after,peak_force,impulse,m_eff\n-0.1,0.02,20,0.2,6\n-0.1,0.02,20,0.2,0\n",
+    )
+    .unwrap();
+    let e = run_err(&["identify", f.to_str().unwrap()]);
+    assert!(e.contains(":3:") && e.contains("m_eff"), "{e}");
+    std::fs::write(&f, "t,v_n,f_n,m_eff\n0,0,0,6\n0.001,0,0,-1\n").unwrap();
+    let e = run_err(&["identify", f.to_str().unwrap(), "--json"]);
+    assert!(e.contains(":3:") && e.contains("m_eff"), "{e}");
+    // T ∝ m³: outside the material's domain, which the controller would refuse.
+    let mut text = String::from("v_before,v_after,peak_force,impulse,m_eff\n");
+    for m in [4.0, 6.0, 8.0] {
+        for v in [0.01, 0.02] {
+            let impulse = 1.2 * m * v;
+            text += &format!(
+                "{},{},{},{impulse},{m}\n",
+                -v,
+                0.2 * v,
+                impulse / (1e-4 * m * m * m)
+            );
+        }
+    }
+    std::fs::write(&f, text).unwrap();
+    let e = run_err(&["identify", f.to_str().unwrap(), "--json"]);
+    assert!(
+        e.contains("identified mass exponent is 3") && e.contains("refuse"),
+        "{e}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -159,9 +159,12 @@ pub fn run_measure(a: MeasureArgs) -> Result<(), Box<dyn std::error::Error>> {
 /// Arguments of `preimpact identify`.
 #[derive(Args, Debug)]
 pub struct IdentifyArgs {
-    /// CSV of impacts, either a table `v_before,v_after,peak_force,impulse` (one impact per row,
-    /// normal components, v_before < 0) or a raw log `t,v_n,f_n` (time [s], velocity along the
-    /// outward normal [m/s], normal force [N]) from which the impacts are cut out.
+    /// CSV of impacts, either a table `v_before,v_after,peak_force,impulse[,m_eff]` (one impact
+    /// per row, normal components, v_before < 0) or a raw log `t,v_n,f_n[,m_eff]` (time [s],
+    /// velocity along the outward normal [m/s], normal force [N]) from which the impacts are cut
+    /// out. The optional `m_eff` column is the effective mass 1/(n̂ᵀΩn̂) [kg] (eq. 11; in a log,
+    /// an impact takes the value at its contact's first sample); with it, the mass exponent of
+    /// T(m, v) = T₀ (m/m_ref)^a (v/v_ref)^b is identified too.
     file: PathBuf,
     /// Raw logs: force above which a contact starts [N] (it ends below half of it).
     #[arg(long, allow_negative_numbers = true, default_value_t = ExtractionSettings::default().force_threshold)]
@@ -180,7 +183,8 @@ pub struct IdentifyArgs {
     json: bool,
 }
 
-/// Runs `preimpact identify`.
+/// Runs `preimpact identify`: the `Identification`'s fields (JSON keys = field names) plus
+/// `material`, the `ImpactMaterial` they imply (null if outside its domain, e.g. e > 1).
 pub fn run_identify(a: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
     for (flag, v) in [
         ("force-threshold", a.force_threshold),
@@ -194,17 +198,35 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
     }
     let samples = match read_impact_file(&a.file)? {
         ImpactFile::Table(s) => s,
-        ImpactFile::Log { t, v_n, f_n } => {
+        ImpactFile::Log { t, v_n, f_n, m_eff } => {
             let settings = ExtractionSettings {
                 force_threshold: a.force_threshold,
                 merge_gap: a.merge_gap_ms / 1000.0,
                 guard: a.guard_ms / 1000.0,
                 window: a.window_ms / 1000.0,
             };
-            extract_impacts(&t, &v_n, &f_n, &settings)
+            extract_impacts(&t, &v_n, &f_n, m_eff.as_deref(), &settings)
         }
     };
     let id = identify(&samples)?;
-    print_object(&serde_json::to_value(&id)?, a.json)?;
+    let mut out = serde_json::to_value(&id)?;
+    out["material"] = serde_json::to_value(id.material().ok())?;
+    if a.json {
+        print_object(&out, true)?;
+    } else {
+        // The per-impact rows as a table; every other field as `key: value`.
+        if let serde_json::Value::Object(map) = &mut out {
+            map.remove("samples");
+        }
+        print_object(&out, false)?;
+        println!("samples: v_before,v_after,peak_force,impulse,m_eff,e,T");
+        for s in &id.samples {
+            let m = s.effective_mass.map_or("-".to_owned(), |m| m.to_string());
+            println!(
+                "  {},{},{},{},{m},{},{}",
+                s.v_before, s.v_after, s.peak_force, s.impulse, s.restitution, s.duration
+            );
+        }
+    }
     Ok(())
 }

@@ -12,8 +12,8 @@ pub use contact::{
     ContactWorkspace, Impulse,
 };
 pub use identification::{
-    extract_impacts, identify, read_impact_file, ExtractionSettings, Identification, ImpactFile,
-    ImpactSample,
+    extract_impacts, identify, read_impact_file, ExtractionSettings, Identification,
+    IdentifiedImpact, ImpactFile, ImpactSample, MAX_CORRELATION, MIN_SPAN,
 };
 pub use material::ImpactMaterial;
 pub use measure::{

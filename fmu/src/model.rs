@@ -123,6 +123,8 @@ pub struct Parameters {
     #[serde(with = "any_f64")]
     contact_offset: [f64; 3],
     #[serde(with = "any_f64")]
+    pre_impact_height: f64,
+    #[serde(with = "any_f64")]
     payload_mass: f64,
     #[serde(with = "any_f64")]
     payload_com: [f64; 3],
@@ -464,6 +466,7 @@ impl Model {
             ContactOffset1 | ContactOffset2 | ContactOffset3 => {
                 Slot::Real(&mut p.contact_offset[vr.offset(ContactOffset1)])
             }
+            PreImpactHeight => Slot::Real(&mut p.pre_impact_height),
             PayloadMass => Slot::Real(&mut p.payload_mass),
             PayloadCom1 | PayloadCom2 | PayloadCom3 => {
                 Slot::Real(&mut p.payload_com[vr.offset(PayloadCom1)])
@@ -1000,6 +1003,7 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
     s.material.reference_speed = p.reference_speed;
     s.observer.gain = p.observer_gain;
     s.contact_offset = p.contact_offset;
+    s.planner.pre_impact_height = p.pre_impact_height;
     s.planner.contact_force_threshold = p.contact_threshold;
     s.planner.contact_detection = match p.contact_detection {
         0 => preimpact::plan::ContactDetection::Force,

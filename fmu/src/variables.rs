@@ -127,6 +127,7 @@ pub enum Vr {
     ContactOffset1,
     ContactOffset2,
     ContactOffset3,
+    PreImpactHeight,
     PayloadMass,
     PayloadCom1,
     PayloadCom2,
@@ -779,6 +780,13 @@ pub const VARIABLES: &[Variable] = &[
         "Contact point z in the tool frame",
     ),
     parameter(
+        "planner.pre_impact_height",
+        Vr::PreImpactHeight,
+        Kind::Real(Some(0.03)),
+        M,
+        "Height of the pre-impact pose above the impact point along impact.normal; the approach from it lasts 2 h / v",
+    ),
+    parameter(
         "payload.mass",
         Vr::PayloadMass,
         Kind::Real(Some(0.0)),
@@ -951,6 +959,7 @@ mod tests {
         assert_eq!(real(Vr::ReferenceMass), s.material.reference_mass);
         assert_eq!(real(Vr::ReferenceSpeed), s.material.reference_speed);
         assert_eq!(real(Vr::ObserverGain), s.observer.gain);
+        assert_eq!(real(Vr::PreImpactHeight), s.planner.pre_impact_height);
         assert_eq!(
             real(Vr::ContactThreshold),
             s.planner.contact_force_threshold

@@ -10,7 +10,14 @@
 //! - **restitution**: the median of `e_i = −v⁺_i / v⁻_i` (50 % breakdown: a few bad impacts do not
 //!   move it), with 1.4826 · MAD as a robust standard deviation;
 //! - **force⇄impulse map** `T(m, v) = T₀ (m/m_ref)^a (v/v_ref)^b` ([`ImpactMaterial`]): least
-//!   squares on logs of the durations `T_i = impulse_i / peak_i`,
+//!   squares on logs of the durations `T_i = P_i / peak_i`, where P_i is the impulse the
+//!   controller's model attributes to the impact: with the masses known, eq. 10's
+//!   `P_i = (1 + e) m_i |v⁻_i|` (e the median restitution), else the measured `∫F dt`. The map
+//!   turns a desired peak force into eq. 10's impulse, which the controller inverts into an
+//!   approach speed, so it must be calibrated against eq. 10's impulse: the measured ∫F dt also
+//!   holds what the controller and gravity push through the contact while it lasts (in MuJoCo
+//!   with Franka's gains, about a third more over a 15–25 ms contact), which eq. 10 does not
+//!   model; a map of the measured impulse would ask for approaches that fast too;
 //!   `ln T_i = ln T₀ + a ln(m_i/m_ref) + b ln(|v⁻_i|/v_ref) + r_i`,
 //!   with m_ref and v_ref the geometric means of the impacts' m and |v⁻| (m_ref = 1 kg when the
 //!   masses are unknown). The regressors are then centred, so `ln T₀` is the mean of `ln T_i`:
@@ -104,8 +111,11 @@ pub struct IdentifiedImpact {
     pub effective_mass: Option<f64>,
     /// `e_i = −v⁺/v⁻`.
     pub restitution: f64,
-    /// `T_i = impulse / peak force` [s].
+    /// `T_i = P_i / peak force` [s], P_i eq. 10's impulse `(1 + e) m_i |v⁻_i|` when the mass is
+    /// known (e the identified restitution), else the measured impulse (module doc).
     pub duration: f64,
+    /// `impulse / peak force` [s], the measured ratio.
+    pub measured_duration: f64,
 }
 
 /// The identified parameters and how well the impacts agree on them (estimator: module doc).
@@ -342,6 +352,7 @@ pub fn identify(samples: &[ImpactSample]) -> Result<Identification, Error> {
                     effective_mass: s.effective_mass,
                     restitution: -s.v_after / s.v_before,
                     duration: s.impulse / s.peak_force,
+                    measured_duration: s.impulse / s.peak_force,
                 },
             )),
         }
@@ -353,6 +364,17 @@ pub fn identify(samples: &[ImpactSample]) -> Result<Identification, Error> {
             expected: "at least one impact with v_before < 0 and positive force",
         });
     }
+    // Eq. 10's impulse with the set's median restitution, where the masses are known.
+    let model_durations = |used: &mut [(usize, IdentifiedImpact)]| {
+        if masses_known {
+            let e = median_and_spread(used.iter().map(|(_, s)| s.restitution).collect()).0;
+            for (_, s) in used.iter_mut() {
+                let m = s.effective_mass.unwrap_or(f64::NAN);
+                s.duration = (1.0 + e) * m * (-s.v_before) / s.peak_force;
+            }
+        }
+    };
+    model_durations(&mut used);
     let fit_of = |used: &[(usize, IdentifiedImpact)]| {
         let ln_m: Option<Vec<f64>> = masses_known.then(|| {
             used.iter()
@@ -382,6 +404,7 @@ pub fn identify(samples: &[ImpactSample]) -> Result<Identification, Error> {
             kept.push((i, s));
         }
     }
+    model_durations(&mut kept);
     let fit = fit_of(&kept);
     for (what, value, domain, expected) in [
         (

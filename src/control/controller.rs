@@ -576,6 +576,12 @@ impl Controller {
         let beta_now = from + (to - from) * smoothstep((t - start) / pc.ramp_time);
         if want != to {
             st.beta_ramp = (beta_now, want, t);
+            if want > 0.0 {
+                // Switching on: the measure is normalised by its value now (taken below), so β
+                // weighs a relative improvement whatever pose the controller started in.
+                st.w_ref = 0.0;
+                st.load_ref = 0.0;
+            }
         }
         let (from, to, start) = st.beta_ramp;
         let beta = from + (to - from) * smoothstep((t - start) / pc.ramp_time);

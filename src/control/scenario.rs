@@ -200,8 +200,10 @@ pub struct PreconfigurationSettings {
     /// 1/Δt so that level 2 always saturates the velocity bounds (bang-bang null-space motion);
     /// the default 1 s asks for about one mid-range-error per second instead.
     pub horizon: f64,
-    /// Divide w and ∇w by w at the first step, so that β weighs a dimensionless measure (w of
-    /// the Panda is ~1e-4 in SI units, which would make β = 0.7 negligible next to α = 1).
+    /// Divide w and ∇w by w when the pre-configuration switches on (or at the first step), so
+    /// that β weighs a dimensionless, relative improvement (w of the Panda is ~1e-3 in SI units,
+    /// which would make β = 0.7 negligible next to α = 1; w at the first step would make the
+    /// weight depend on the start pose: w is 8 times larger 0.37 m above the table than at it).
     /// Default true.
     pub normalize_measure: bool,
     /// Which measure level 2 improves with weight β. Default `walker` (the paper's eq. 16).

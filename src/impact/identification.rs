@@ -28,9 +28,10 @@
 //!   varied independently, not at a fixed desired impulse, which makes v ∝ 1/m). An exponent not
 //!   fitted is 0, flagged `*_identified: false`, and `notes` says why.
 //! - **outliers**: one pass of a fit on all usable impacts, then impacts whose log residual lies
-//!   beyond `max(3 · 1.4826 · MAD, 0.01)` of the residuals' median are rejected (the 1 % floor
-//!   keeps an exact fit, MAD ≈ 0, from rejecting rounding noise), and the map is refitted on the
-//!   rest. A rejected impact is dropped from the restitution median too: every estimate is over
+//!   beyond `max(3 · 1.4826 · MAD, 0.1)` of the residuals' median are rejected (the 10 % floor
+//!   keeps an exact fit, MAD ≈ 0, from rejecting rounding noise or a power law's misfit of a
+//!   curved map), and the map is refitted on the rest; with fewer than 6 impacts nothing is
+//!   rejected. A rejected impact is dropped from the restitution median too: every estimate is over
 //!   the same impacts, listed in `samples`. One pass handles a minority of gross outliers (a
 //!   double hit, a clipped force sensor); it is not a general robust regression.
 //! - **domain**: an identified exponent outside [`ImpactMaterial::validate`]'s domain (a in
@@ -49,8 +50,13 @@ pub const MIN_SPAN: f64 = 1.1;
 /// the two effects cannot be told apart (a variance inflation of 1/(1 − 0.98²) ≈ 25).
 pub const MAX_CORRELATION: f64 = 0.98;
 
-/// Smallest log residual that is ever rejected as an outlier (1 %).
-const REJECTION_FLOOR: f64 = 0.01;
+/// Smallest log residual that is ever rejected as an outlier (10 %: a calibration's map has
+/// curvature a power law does not follow exactly, which is not an outlier).
+const REJECTION_FLOOR: f64 = 0.1;
+
+/// Fewest impacts with which outliers are rejected: with fewer, one odd impact cannot be told
+/// from the map's curvature (three impacts and two parameters leave one residual's freedom).
+const MIN_FOR_REJECTION: usize = 6;
 
 /// One recorded impact, along the surface's outward normal.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -387,7 +393,12 @@ pub fn identify(samples: &[ImpactSample]) -> Result<Identification, Error> {
     };
     let first = fit_of(&used);
     let (centre, sigma) = median_and_spread(first.residuals.clone());
-    let threshold = (3.0 * sigma).max(REJECTION_FLOOR);
+    // Too few impacts to tell an outlier from the map's curvature: no rejection.
+    let threshold = if used.len() >= MIN_FOR_REJECTION {
+        (3.0 * sigma).max(REJECTION_FLOOR)
+    } else {
+        f64::INFINITY
+    };
     let mut kept = Vec::with_capacity(used.len());
     for ((i, s), r) in used.into_iter().zip(&first.residuals) {
         if (r - centre).abs() > threshold {

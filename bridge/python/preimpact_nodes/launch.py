@@ -39,15 +39,15 @@ def free_port() -> int:
 
 
 def default_bridge() -> Path:
-    """$PREIMPACT_BRIDGE_BIN, else the release build, else the debug build of the source tree."""
+    """$PREIMPACT_BRIDGE_BIN, else the newer of the source tree's debug and release builds (a stale release
+    build left by a benchmark must not shadow the dev build both commands make)."""
     env = os.environ.get("PREIMPACT_BRIDGE_BIN")
     if env:
         return Path(env)
-    for profile in ("release", "debug"):
-        path = ROOT / "target" / profile / "preimpact-bridge"
-        if path.is_file():
-            return path
-    return ROOT / "target" / "release" / "preimpact-bridge"
+    built = [p for p in (ROOT / "target" / prof / "preimpact-bridge" for prof in ("debug", "release")) if p.is_file()]
+    if built:
+        return max(built, key=lambda p: p.stat().st_mtime)
+    return ROOT / "target" / "debug" / "preimpact-bridge"
 
 
 @dataclass
@@ -120,11 +120,15 @@ def run_loop(
             started.append(nodes[rid])
         deadline = t0 + timeout_s
         status: dict[str, int] = {}
+        # Wait for the nodes, but not for a bridge that already failed (they would wait for it until their
+        # own time limit): its exit ends the loop.
+        while time.monotonic() < deadline and any(p.poll() is None for p in nodes.values()):
+            if b.poll() not in (None, 0):
+                break
+            time.sleep(0.05)
         for rid, popen in nodes.items():
-            try:
-                status[rid] = popen.wait(max(deadline - time.monotonic(), 0.1))
-            except subprocess.TimeoutExpired:
-                status[rid] = EXIT_NODE_FAILED
+            code = popen.poll()
+            status[rid] = EXIT_NODE_FAILED if code is None else code
         try:
             bridge_status = b.wait(max(deadline - time.monotonic(), 30.0))
         except subprocess.TimeoutExpired:

@@ -47,6 +47,7 @@ TABLE_HALF: Final = (0.3, 0.4, 0.05)  # m; centred at x = 0.5, y = 0 under the r
 ROTOR_RADIUS: Final = 0.04  # m
 ROTOR_HALF_LENGTH: Final = 0.0125  # m, along tool z, centred on the tool origin
 ROTOR_OVERHANG: Final = ROTOR_HALF_LENGTH  # m: the rotor's face beyond the tool origin
+CROWN_RADIUS: Final = 0.1  # m: the face's crown (add_rotor)
 DEFAULT_PAYLOAD_MASS: Final = 0.75  # kg
 CONTACT_ZETA: Final = 0.67  # damping ratio for e ≈ 0.22 with a contact that cannot pull
 CONTACT_OMEGA: Final = 400.0  # rad/s: a 5.4 ms contact (4.3 ms at 500), resolved by a 0.1 ms step
@@ -75,15 +76,30 @@ def add_table(spec: mujoco.MjSpec, solref: tuple[float, float] | None = None) ->
 
 
 def add_rotor(body: mujoco.MjsBody, mass: float) -> mujoco.MjsGeom:
-    """The rotor cylinder, centred on `body`'s origin, axis along its z (a collision geom of the robot)."""
-    return body.add_geom(
+    """The rotor cylinder, centred on `body`'s origin, axis along its z (a collision geom of the robot), and its
+    crowned face: a massless sphere of radius `CROWN_RADIUS` touching the face's centre from inside, which
+    collides instead of the flat face's rim. A flat face tilted by θ hits with its rim first as soon as
+    θ·r exceeds the penetration (~0.1 mm here: θ > 2.5 mrad), and each hit then splits into rim contacts whose
+    first spike depends on the tilt (measured: 15–21 N peaks for one 20 N approach repeated); the crown makes
+    the contact one point on the tool axis for tilts up to r/R = 0.4 rad, the controller's contact point."""
+    rotor = body.add_geom(
         name="rotor",
         type=mujoco.mjtGeom.mjGEOM_CYLINDER,
         size=[ROTOR_RADIUS, ROTOR_HALF_LENGTH, 0.0],
         mass=mass,
+        contype=0,
+        conaffinity=0,
+    )
+    body.add_geom(
+        name="rotor_face",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[CROWN_RADIUS, 0.0, 0.0],
+        pos=[0.0, 0.0, ROTOR_OVERHANG - CROWN_RADIUS],
+        mass=0.0,
         contype=1,
         conaffinity=0,
     )
+    return rotor
 
 
 @dataclass(frozen=True)
@@ -142,9 +158,7 @@ class Scene:
     robot_geoms: frozenset[int]
 
 
-def build_scene(
-    urdf: Path, physics_dt: float, payload_mass: float, solref: tuple[float, float] | None = None
-) -> Scene:
+def build_scene(urdf: Path, physics_dt: float, payload_mass: float, solref: tuple[float, float] | None = None) -> Scene:
     spec = mujoco.MjSpec.from_file(str(urdf))
     spec.option.timestep = physics_dt
     spec.option.gravity = [0.0, 0.0, -9.81]
@@ -156,7 +170,8 @@ def build_scene(
         rotor = tool.add_body(name="rotor")  # fixed to the hand: no joint (fused into link 7 at compile)
         add_rotor(rotor, payload_mass)
     for geom in spec.geoms:
-        geom.contype, geom.conaffinity = 1, 0  # collide with the table only
+        if geom.name != "rotor":  # the rotor touches through its crowned face (add_rotor)
+            geom.contype, geom.conaffinity = 1, 0  # collide with the table only
     for joint in spec.joints:
         spec.add_actuator(
             name=f"{joint.name}_motor",
@@ -245,7 +260,11 @@ class MujocoPlant:
         contact = {"contact_omega": CONTACT_OMEGA, "contact_zeta": CONTACT_ZETA}
         for key in contact:
             value = config.scene.get(key, contact[key])
-            if not isinstance(value, int | float) or isinstance(value, bool) or not (math.isfinite(value) and value > 0):
+            if (
+                not isinstance(value, int | float)
+                or isinstance(value, bool)
+                or not (math.isfinite(value) and value > 0)
+            ):
                 raise ConfigError(f"scene.{key} must be a number > 0, got {value!r}")
             contact[key] = float(value)
         if config.step_ns % self.dt_ns != 0:

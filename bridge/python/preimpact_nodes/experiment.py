@@ -1,0 +1,900 @@
+"""The paper's experiments 1 and 2 (Sec. IV, Fig. 4–5) in MuJoCo, through preimpact-bridge and PreImpact.fmu.
+
+    python -m preimpact_nodes.experiment run [--out results] [--only experiment_1] [--short]
+    python -m preimpact_nodes.experiment sensitivity [--out results]
+
+`run` does, for each experiment (0.75 kg and 1.5 kg rotor):
+1. **calibration** in the same MuJoCo scene and payload, at two postures other than the experiment's
+   (`CALIBRATION_TARGETS`, the second with pre-configuration on, so the impacts span the effective mass):
+   impacts requested at three forces, hence three approach speeds, through the FMU with the default map;
+   the node logs every physics substep near a contact (t, tool v_z, normal force, the contacts' joint torques);
+   the log plus the controller's effective mass m_eff = 1/(n̂ᵀΩn̂) (eq. 11, the FMU's `effective_mass`) goes
+   to `preimpact identify`, which fits e and the map T(m, v) = T₀ (m/m_ref)^a (v/v_ref)^b
+   (src/impact/material.rs derives it);
+2. **the experiment**: phase "without" (β = 0, α = 1), then pre-configuration switched on at t_m (β = 0.7
+   through the 1 s ramp) and phase "with"; in each phase three sequences of three impacts along −z at 20, 25
+   and 30 N, 3 s apart (the paper's schedule), with the identified e and map as FMU parameters;
+3. **analysis** of the physics log and the FMU's recorded outputs → `results/<experiment>/summary.json`,
+   `summary.md` (side by side with the paper) and `figure.png` (Fig. 4/5's rows and w(t)).
+
+Before the experiments, `run` also tries the paper's gains (K_qp = 10 I, K_qd = 2 I) on one impact sequence
+(`results/gains_check/`): in simulation they do not track the approach (see its summary), so the experiments
+use Franka's example gains (`precise`), and the summary says so with the measured figures.
+
+`sensitivity` reruns a shortened experiment 1 with the simulator's contact stiffness ±50 %, restitution
+±0.05 and payload mass ±10 % from what the controller assumes, and at 0.05 ms physics → `results/sensitivity.md`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import launch
+from .mujoco_node import (
+    CONTACT_ZETA,
+    DEFAULT_URDF,
+    ROTOR_OVERHANG,
+    TABLE_TOP,
+    calibration_drop,
+)
+
+Array = NDArray[np.float64]
+ROOT: Final = launch.ROOT
+STEP_NS: Final = 1_000_000
+DT: Final = STEP_NS / 1e9
+JOINTS: Final = 7
+TARGET: Final = (0.5, 0.0, TABLE_TOP)
+CALIBRATION_TARGETS: Final = ((0.42, 0.12, TABLE_TOP), (0.56, -0.12, TABLE_TOP))
+# Requested with the default map (T = 10 ms), these give approach speeds of about 5, 9 and 19 mm/s, around the
+# experiment's (20–30 N with the identified map: 7–12 mm/s), so the identified map interpolates.
+CALIBRATION_FORCES: Final = (4.0, 8.0, 16.0)
+FORCES: Final = (20.0, 25.0, 30.0)
+# The paper's experiment 1 (Sec. IV): peak |τ2| 29.05 → 22.09 N·m, |τ3| 2.53 → 10.48 N·m.
+PAPER: Final = {"peak_abs_tau2": (29.05, 22.09), "peak_abs_tau3": (2.53, 10.48)}
+CONTACT_THRESHOLD_N: Final = 1.0  # a contact in the physics log: normal force above this
+MERGE_S: Final = 0.005  # contacts closer than this are one contact (chatter)
+IMPACT_CLUSTER_S: Final = 0.3  # touches within this of an impact's first belong to that impact
+WINDOW_BEFORE_S: Final = 0.05  # the impact window for peak |τ|: from before the contact ...
+WINDOW_AFTER_S: Final = 0.15  # ... to after it
+GAINS: Final = {"paper": 0, "precise": 1}
+# The bench: the node's linear spring-damper contact (ζ = 0.67 for e ≈ 0.22, the paper's wood) with ω = 150 rad/s,
+# i.e. k = m_eff ω² ≈ 1.6e5 N/m for the Panda's ~7 kg along z (a steel rotor on wood; the node's default 400 rad/s
+# is a stiffer table, 1.1e6 N/m, on which 20 N needs a 6 mm/s approach and a 3 cm approach then lasts 11 s).
+TABLE_OMEGA: Final = 150.0
+# The pre-impact pose's height: the approach quintic lasts 2 h / v, which should fit the paper's 3 s between
+# impacts (with 1 cm: 2.7 s at 7.5 mm/s for 20 N; a slower approach pushes the next impact back).
+PRE_IMPACT_HEIGHT: Final = 0.01
+SEQUENCE_SPACING_S: Final = 16.0  # a 3 s move and three impacts ~3.7 s apart
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """One of the paper's experiments."""
+
+    name: str
+    payload_kg: float
+
+
+EXPERIMENTS: Final = (Experiment("experiment_1", 0.75), Experiment("experiment_2", 1.5))
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Impact requests and the pre-configuration switch."""
+
+    impacts: list[dict[str, Any]]
+    preconfigure: list[dict[str, Any]]
+    duration_s: float
+    t_m: float | None
+
+
+def experiment_schedule(short: bool = False) -> Schedule:
+    """The paper's: per phase three sequences (20, 25, 30 N) of three impacts 3 s apart; t_m between the phases.
+
+    `short`: one impact per phase (20 N then 30 N), for the pipeline's test; t_m after the first impact's retreat,
+    and the second impact's 3 s move to the pre-impact pose gives the null-space motion time."""
+    if short:
+        impacts = [impact(1.0, TARGET, 20.0, 1), impact(10.0, TARGET, 30.0, 1)]
+        return Schedule(impacts, [{"t": 8.5, "on": True}], 17.0, 8.5)
+    s = SEQUENCE_SPACING_S
+    t_m = 1.0 + 3 * s
+    impacts = [impact(1.0 + s * i, TARGET, f, 3) for i, f in enumerate(FORCES)]
+    impacts += [impact(t_m + 2.0 + s * i, TARGET, f, 3) for i, f in enumerate(FORCES)]
+    return Schedule(impacts, [{"t": t_m, "on": True}], t_m + 2.0 + 3 * s, t_m)
+
+
+def calibration_schedule(short: bool = False) -> Schedule:
+    """Three forces at each calibration target, one impact per request, spaced for the 3 s move, the approach
+    (2 h / v at the default map's speed for a ~7 kg effective mass) and the 1 s retreat; pre-configuration on for
+    the second target. `short`: two forces per target."""
+    forces = CALIBRATION_FORCES[1:] if short else CALIBRATION_FORCES
+    impacts, pre, t = [], [], 0.5
+    for j, target in enumerate(CALIBRATION_TARGETS):
+        if j == 1:
+            pre.append({"t": t - 0.5, "on": True})
+        for f in forces:
+            impacts.append(impact(t, target, f, 1))
+            speed = Material().effective_duration * f / (1.22 * 7.0)
+            t += 3.0 + max(0.5, 2.0 * PRE_IMPACT_HEIGHT / speed) + 1.5
+    return Schedule(impacts, pre, t + 0.5, None)
+
+
+def impact(t: float, position: Sequence[float], force: float, repetitions: int) -> dict[str, Any]:
+    return {"t": t, "position": list(position), "normal": [0.0, 0.0, 1.0], "force": force, "repetitions": repetitions}
+
+
+@dataclass(frozen=True)
+class Material:
+    """The FMU's restitution and force⇄impulse map parameters (src/impact/material.rs)."""
+
+    restitution: float = 0.22
+    effective_duration: float = 0.01
+    mass_exponent: float = 0.0
+    speed_exponent: float = 0.0
+    reference_mass: float = 1.0
+    reference_speed: float = 0.1
+
+    def parameters(self) -> dict[str, float]:
+        return {
+            "restitution": self.restitution,
+            "effective_duration": self.effective_duration,
+            "mass_exponent": self.mass_exponent,
+            "speed_exponent": self.speed_exponent,
+            "reference_mass": self.reference_mass,
+            "reference_speed": self.reference_speed,
+        }
+
+
+@dataclass(frozen=True)
+class Plant:
+    """What the simulator does, possibly unlike what the controller assumes (the sensitivity study)."""
+
+    payload_kg: float
+    contact_omega: float = TABLE_OMEGA
+    contact_zeta: float = CONTACT_ZETA
+    physics_dt: float = 1e-4
+
+
+def run_file(
+    path: Path,
+    payload_kg: float,
+    plant: Plant,
+    material: Material,
+    gains: str,
+    schedule: Schedule,
+    extra: dict[str, Any] | None = None,
+) -> Path:
+    """Writes a run file for one robot `panda0` against the MuJoCo node (`extra`: more FMU parameters)."""
+    parameters: dict[str, Any] = {
+        "payload.mass": payload_kg,
+        "payload.com[1]": 0.0,
+        "payload.com[2]": 0.0,
+        "payload.com[3]": 0.0,
+        "contact.offset[3]": ROTOR_OVERHANG,  # the rotor's face is the contact point
+        "gains": GAINS[gains],
+        "alpha": 1.0,
+        "beta": 0.7,
+        "ramp_time": 1.0,
+        "planner.pre_impact_height": PRE_IMPACT_HEIGHT,
+        **material.parameters(),
+        **(extra or {}),
+    }
+    scene = {"payload_mass": plant.payload_kg, "contact_omega": plant.contact_omega, "contact_zeta": plant.contact_zeta}
+    run = {
+        "fmu": str(ROOT / "target" / "fmu" / "PreImpact.fmu"),
+        "step_ns": STEP_NS,
+        "duration_s": schedule.duration_s,
+        "pacing": "afap",
+        "robots": [
+            {
+                "id": "panda0",
+                "parameters": parameters,
+                "scene": scene,
+                "impacts": schedule.impacts,
+                "preconfigure": schedule.preconfigure,
+            }
+        ],
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(run, indent=2) + "\n")
+    return path
+
+
+@dataclass
+class Loop:
+    """The files one closed loop left."""
+
+    out: Path
+    record: dict[str, Array]
+    physics: dict[str, Array]
+    wall_s: float
+
+
+class ExperimentError(RuntimeError):
+    """A loop failed or its logs are unusable."""
+
+
+def closed_loop(out: Path, run: Path, plant: Plant, timeout_s: float = 900.0) -> Loop:
+    """Runs one bridge + MuJoCo node loop and loads the FMU record and the physics log."""
+    physics = out / "physics.csv"
+    node_args = [f"--physics-log={physics}", "--physics-log-window-ms=60", f"--physics-dt={plant.physics_dt!r}"]
+    result = launch.run_loop(
+        run, "mujoco_node", out, node_args, timeout_s=timeout_s, bridge_args=["--record", str(out)]
+    )
+    if not result.ok:
+        tail = (out / "bridge.log").read_text(errors="replace")[-2000:] if (out / "bridge.log").is_file() else ""
+        node = (out / "panda0.log").read_text(errors="replace")[-2000:] if (out / "panda0.log").is_file() else ""
+        raise ExperimentError(
+            f"the loop in {out} failed: bridge exit {result.bridge_status}, node {result.node_status}\n{tail}\n{node}"
+        )
+    return Loop(out, read_record(out / "panda0.fmu.csv"), read_physics(physics), result.wall_s)
+
+
+def read_record(path: Path) -> dict[str, Array]:
+    """The bridge's `--record` CSV: numeric columns by name (the `status` column as 0 ok, 1 other)."""
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    if len(rows) < 2:
+        raise ExperimentError(f"{path}: no rows")
+    head, body = rows[0], rows[1:]
+    out: dict[str, Array] = {}
+    for j, name in enumerate(head):
+        if name == "status":
+            out[name] = np.array([0.0 if r[j] == "ok" else 1.0 for r in body])
+        else:
+            out[name] = np.array([float(r[j]) for r in body])
+    return out
+
+
+def read_physics(path: Path) -> dict[str, Array]:
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    head = path.read_text().split("\n", 1)[0].split(",")
+    if data.shape[0] == 0:
+        return {h: np.zeros(0) for h in head}
+    return {h: data[:, j] for j, h in enumerate(head)}
+
+
+# -- contacts ------------------------------------------------------------------------------------------------
+@dataclass
+class Contact:
+    """One contact cut out of the physics log."""
+
+    t_on: float
+    t_off: float
+    peak: float
+    impulse: float
+    v_before: float  # tool v_z fitted before the contact, extrapolated to its start (< 0 approaching)
+    v_after: float
+    tau_peak: list[float]  # max |Σ J_cᵀ f_c| per joint during the contact
+
+
+def _line_at(t: Array, v: Array, a: float, b: float, at: float) -> float:
+    m = (t >= a) & (t <= b)
+    if int(m.sum()) < 2:
+        return math.nan
+    slope, icpt = np.polyfit(t[m] - at, v[m], 1)
+    return float(icpt)
+
+
+def cut_contacts(physics: dict[str, Array]) -> list[Contact]:
+    """Runs of normal force above `CONTACT_THRESHOLD_N`, merged when closer than `MERGE_S`."""
+    t, fn, vz = physics["t"], physics["fn"], physics["tool_vz"]
+    if len(t) == 0:
+        return []
+    tau = np.stack([physics[f"tau_c{i}"] for i in range(1, JOINTS + 1)], axis=1)
+    above = fn > CONTACT_THRESHOLD_N
+    runs: list[list[int]] = []
+    k = 0
+    while k < len(t):
+        if above[k]:
+            start = k
+            while k + 1 < len(t) and above[k + 1]:
+                k += 1
+            if runs and t[start] - t[runs[-1][1]] < MERGE_S:
+                runs[-1][1] = k
+            else:
+                runs.append([start, k])
+        k += 1
+    contacts = []
+    for a, b in runs:
+        lo, hi = max(a - 1, 0), min(b + 1, len(t) - 1)
+        seg = slice(lo, hi + 1)
+        impulse = float(np.trapezoid(np.maximum(fn[seg], 0.0), t[seg]))
+        t_on, t_off = float(t[a]), float(t[b])
+        v_before = _line_at(t, vz, t_on - 0.022, t_on - 0.002, t_on)
+        v_after = _line_at(t, vz, t_off + 0.002, t_off + 0.022, t_off)
+        peak_tau = np.max(np.abs(tau[a : b + 1]), axis=0)
+        contacts.append(
+            Contact(t_on, t_off, float(np.max(fn[a : b + 1])), impulse, v_before, v_after, peak_tau.tolist())
+        )
+    return contacts
+
+
+@dataclass
+class Impact:
+    """One planned impact: its first contact and the touches that followed it within `IMPACT_CLUSTER_S`."""
+
+    first: Contact
+    touches: int
+    peak: float
+    tau_peak: list[float]
+
+
+def group_impacts(contacts: list[Contact]) -> list[Impact]:
+    impacts: list[Impact] = []
+    for c in contacts:
+        if impacts and c.t_on - impacts[-1].first.t_on < IMPACT_CLUSTER_S:
+            last = impacts[-1]
+            last.touches += 1
+            last.peak = max(last.peak, c.peak)
+            last.tau_peak = [max(x, y) for x, y in zip(last.tau_peak, c.tau_peak, strict=True)]
+        else:
+            impacts.append(Impact(c, 1, c.peak, list(c.tau_peak)))
+    return impacts
+
+
+def at(record: dict[str, Array], name: str, t: float) -> float:
+    """The recorded value of `name` at the step whose period holds t."""
+    k = int(np.clip(np.searchsorted(record["t"], t, side="right") - 1, 0, len(record["t"]) - 1))
+    return float(record[name][k])
+
+
+# -- calibration ---------------------------------------------------------------------------------------------
+def identify_log(loop: Loop, path: Path) -> Path:
+    """The `t,v_n,f_n,m_eff` log `preimpact identify` reads: the physics log with the FMU's m_eff at each sample."""
+    p = loop.physics
+    m = np.array([at(loop.record, "effective_mass", float(t)) for t in p["t"]])
+    rows = np.stack([p["t"], p["tool_vz"], p["fn"], m], axis=1)
+    np.savetxt(path, rows, fmt="%.17g", delimiter=",", header="t,v_n,f_n,m_eff", comments="")
+    return path
+
+
+def preimpact_bin() -> Path:
+    env = os.environ.get("PREIMPACT_BIN")
+    if env:
+        return Path(env)
+    for profile in ("release", "debug"):
+        p = ROOT / "target" / profile / "preimpact"
+        if p.is_file():
+            return p
+    raise ExperimentError("no preimpact binary: build it with `cargo build --release -p preimpact`")
+
+
+def identify(log: Path) -> dict[str, Any]:
+    cmd = [str(preimpact_bin()), "identify", str(log), "--json", "--force-threshold", str(CONTACT_THRESHOLD_N)]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    if done.returncode != 0:
+        raise ExperimentError(f"{' '.join(cmd)} failed: {done.stderr.strip()}")
+    result: dict[str, Any] = json.loads(done.stdout)
+    return result
+
+
+def material_of(identified: dict[str, Any]) -> Material:
+    return Material(
+        restitution=float(identified["restitution"]),
+        effective_duration=float(identified["effective_duration"]),
+        mass_exponent=float(identified["mass_exponent"]),
+        speed_exponent=float(identified["speed_exponent"]),
+        reference_mass=float(identified["reference_mass"]),
+        reference_speed=float(identified["reference_speed"]),
+    )
+
+
+def calibrate(out: Path, exp: Experiment, plant: Plant, gains: str, short: bool) -> dict[str, Any]:
+    """Calibration impacts in the same scene → the identified e and map."""
+    out.mkdir(parents=True, exist_ok=True)
+    run = run_file(out / "run.json", exp.payload_kg, plant, Material(), gains, calibration_schedule(short))
+    loop = closed_loop(out, run, plant)
+    identified = identify(identify_log(loop, out / "identify.csv"))
+    identified["loop_wall_s"] = loop.wall_s
+    (out / "identified.json").write_text(json.dumps(identified, indent=2) + "\n")
+    return identified
+
+
+# -- analysis ------------------------------------------------------------------------------------------------
+def phase_of(t: float, t_m: float | None) -> str:
+    return "without" if t_m is None or t < t_m else "with"
+
+
+def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float]) -> dict[str, Any]:
+    """Per phase: peak |τ| over the impact windows, the impacts, the tool's z tracking."""
+    rec = loop.record
+    t = rec["t"]
+    tau = np.stack([rec[f"tau[{i}]"] for i in range(1, JOINTS + 1)], axis=1)
+    impacts = group_impacts(cut_contacts(loop.physics))
+    phases: dict[str, Any] = {}
+    for name in ("without", "with"):
+        mine = [i for i in impacts if phase_of(i.first.t_on, schedule.t_m) == name]
+        if not mine:
+            continue
+        window = np.zeros(len(t), dtype=bool)
+        for i in mine:
+            window |= (t >= i.first.t_on - WINDOW_BEFORE_S) & (t <= i.first.t_off + WINDOW_AFTER_S)
+        in_phase = np.array([phase_of(float(x), schedule.t_m) == name for x in t])
+        if schedule.t_m is not None and name == "with":
+            in_phase &= t >= schedule.t_m + 1.0  # after the β ramp
+        # Tracking of z away from contacts (the surface, not the controller, stops the tool there).
+        free = in_phase.copy()
+        for i in impacts:
+            free &= ~((t >= i.first.t_on) & (t <= i.first.t_on + WINDOW_AFTER_S))
+        ez = rec["tool.position[3]"][free] - rec["reference.position[3]"][free]
+        entries: list[dict[str, Any]] = []
+        for i in mine:
+            c = i.first
+            entries.append(
+                {
+                    "t_s": c.t_on,
+                    "desired_force_N": at(rec, "in.impact.force", c.t_on),
+                    "peak_force_N": i.peak,
+                    "impulse_Ns": c.impulse,
+                    "approach_speed_mps": -c.v_before,
+                    "planned_speed_mps": abs(at(rec, "reference.velocity[3]", c.t_on - 0.002)),
+                    "restitution": -c.v_after / c.v_before if c.v_before < 0 else math.nan,
+                    "m_eff_kg": at(rec, "effective_mass", c.t_on),
+                    "w_at_contact": at(rec, "w", c.t_on),
+                    "predicted_impulse_Ns": at(rec, "predicted_impulse", c.t_on),
+                    "touches": i.touches,
+                    "tau_impact_peak": i.tau_peak,
+                }
+            )
+        loads = np.array([e["tau_impact_peak"] for e in entries])
+        relative = loads / np.asarray(limits)[None, :]
+        phases[name] = {
+            "peak_abs_tau": np.max(np.abs(tau[window]), axis=0).tolist(),
+            "impacts": entries,
+            "ee_z_rms_error_m": float(np.sqrt(np.mean(ez**2))) if len(ez) else math.nan,
+            "tau_impact_peak_mean": loads.mean(axis=0).tolist(),
+            "tau_impact_peak_max_over_limit": float(relative.max()),
+            "tau_impact_spread_cv": float(np.std(loads.mean(axis=0)) / np.mean(loads.mean(axis=0))),
+            "force_error_rel": [abs(e["peak_force_N"] - e["desired_force_N"]) / e["desired_force_N"] for e in entries],
+        }
+    return phases
+
+
+# -- reports -------------------------------------------------------------------------------------------------
+def figure(path: Path, loop: Loop, schedule: Schedule, title: str) -> None:
+    """Fig. 4/5's rows: joint torques; impact force with the desired levels; tool z and its reference; tool z
+    velocity and its reference; plus w(t). t_m is marked."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rec = loop.record
+    t = rec["t"]
+    fig, ax = plt.subplots(5, 1, figsize=(12, 13), sharex=True)
+    for i in range(1, JOINTS + 1):
+        ax[0].plot(t, rec[f"tau[{i}]"], lw=0.7, label=f"τ{i}")
+    ax[0].set_ylabel("τ [N·m]")
+    ax[0].legend(ncol=7, fontsize=8, loc="upper right")
+    p = loop.physics
+    # The physics log holds only the substeps near contacts: plot them as points joined within a contact.
+    fn = np.where(p["fn"] > 0, p["fn"], np.nan)
+    ax[1].plot(p["t"], fn, lw=0.8, color="C3", label="normal force (MuJoCo, 0.1 ms)")
+    for f in FORCES:
+        ax[1].axhline(f, ls=":", lw=0.8, color="k")
+    ax[1].set_ylabel("F [N]")
+    ax[1].set_ylim(0, max(40.0, float(np.nanmax(fn)) * 1.1 if np.isfinite(fn).any() else 40.0))
+    ax[1].legend(fontsize=8, loc="upper right")
+    ax[2].plot(t, rec["tool.position[3]"], lw=0.8, label="tool z")
+    ax[2].plot(t, rec["reference.position[3]"], lw=0.8, ls="--", label="reference")
+    ax[2].set_ylabel("z [m]")
+    ax[2].legend(fontsize=8, loc="upper right")
+    ax[3].plot(t, rec["tool.velocity[3]"], lw=0.8, label="tool ż")
+    ax[3].plot(t, rec["reference.velocity[3]"], lw=0.8, ls="--", label="reference")
+    ax[3].set_ylabel("ż [m/s]")
+    ax[3].legend(fontsize=8, loc="upper right")
+    ax[4].plot(t, rec["w"], lw=0.8, color="C4")
+    ax[4].set_ylabel("w (eq. 12)")
+    ax[4].set_xlabel("t [s]")
+    for a in ax:
+        a.grid(alpha=0.3)
+        if schedule.t_m is not None:
+            a.axvline(schedule.t_m, color="k", lw=1.2, ls="-.")
+    if schedule.t_m is not None:
+        ax[0].annotate("t_m", (schedule.t_m, ax[0].get_ylim()[1]), ha="left", va="top")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fmt(x: float, digits: int = 2) -> str:
+    return "—" if not math.isfinite(x) else f"{x:.{digits}f}"
+
+
+def summary_md(summary: dict[str, Any]) -> str:
+    ph = summary["phases"]
+    wo, wi = ph.get("without"), ph.get("with")
+    lines = [f"# {summary['experiment']}: {summary['payload_kg']} kg rotor, {summary['simulator']}", ""]
+    cal, mp = summary["calibration"], summary["map"]
+    lines += [
+        f"Gains: `{summary['gains']}`. {summary['gains_note']}",
+        "",
+        f"Calibration ({cal['impacts']} impacts at two postures other than the experiment's, three speeds): "
+        f"e = {fmt(summary['restitution_identified'], 3)} (spread {fmt(cal['restitution_spread'], 3)}), map "
+        f"T(m, v) = {fmt(1e3 * mp['effective_duration'], 3)} ms · (m/{fmt(mp['reference_mass'])} kg)^"
+        f"{fmt(mp['mass_exponent'], 3)} · (v/{fmt(mp['reference_speed'], 3)} m/s)^{fmt(mp['speed_exponent'], 3)}, "
+        f"fit RMS {fmt(100 * cal['duration_fit_rms'], 1)} %.",
+        "",
+    ]
+    if wo is None or wi is None:
+        lines.append("One phase had no impact: nothing to compare.")
+        return "\n".join(lines) + "\n"
+
+    def peak(p: dict[str, Any], j: int) -> float:
+        return float(p["peak_abs_tau"][j])
+
+    def mean_err(p: dict[str, Any]) -> float:
+        return 100.0 * float(np.mean(p["force_error_rel"]))
+
+    def worst_err(p: dict[str, Any]) -> float:
+        return 100.0 * float(np.max(p["force_error_rel"]))
+
+    def own(p: dict[str, Any], j: int) -> float:
+        return float(p["tau_impact_peak_mean"][j])
+
+    def per_newton(p: dict[str, Any], j: int) -> float:
+        return float(np.mean([e["tau_impact_peak"][j] / e["peak_force_N"] for e in p["impacts"]]))
+
+    lines += [
+        "| quantity | paper, exp. 1: without → with | simulation: without | simulation: with |",
+        "|---|---|---|---|",
+        f"| peak abs τ2 over the impact windows [N·m] | 29.05 → 22.09 | {fmt(peak(wo, 1))} | {fmt(peak(wi, 1))} |",
+        f"| peak abs τ3 over the impact windows [N·m] | 2.53 → 10.48 | {fmt(peak(wo, 2))} | {fmt(peak(wi, 2))} |",
+        f"| peak abs τ4 over the impact windows [N·m] | — | {fmt(peak(wo, 3))} | {fmt(peak(wi, 3))} |",
+        f"| impacts | 9 + 9 | {len(wo['impacts'])} | {len(wi['impacts'])} |",
+        f"| force error, mean / worst [%] | 'better adherence with' | {fmt(mean_err(wo), 1)} / {fmt(worst_err(wo), 1)}"
+        f" | {fmt(mean_err(wi), 1)} / {fmt(worst_err(wi), 1)} |",
+        f"| impact's own load on joint 2, mean peak abs(J_vᵀf) [N·m] | — | {fmt(own(wo, 1))} | {fmt(own(wi, 1))} |",
+        f"| impact's own load on joint 4 [N·m] | — | {fmt(own(wo, 3))} | {fmt(own(wi, 3))} |",
+        f"| joint 2 load per newton of peak force [N·m/N] | — | {fmt(per_newton(wo, 1), 4)} "
+        f"| {fmt(per_newton(wi, 1), 4)} |",
+        f"| largest own load / joint torque limit | — | {fmt(wo['tau_impact_peak_max_over_limit'], 3)} "
+        f"| {fmt(wi['tau_impact_peak_max_over_limit'], 3)} |",
+        f"| spread of own loads over joints (CV, lower is more even) | 'uniform' | "
+        f"{fmt(wo['tau_impact_spread_cv'], 3)} | {fmt(wi['tau_impact_spread_cv'], 3)} |",
+        f"| m_eff along −z at contact, mean [kg] | — | {fmt(np.mean([e['m_eff_kg'] for e in wo['impacts']]), 3)} "
+        f"| {fmt(np.mean([e['m_eff_kg'] for e in wi['impacts']]), 3)} |",
+        f"| w at contact, mean | — | {np.mean([e['w_at_contact'] for e in wo['impacts']]):.4g} "
+        f"| {np.mean([e['w_at_contact'] for e in wi['impacts']]):.4g} |",
+        f"| tool z tracking RMS away from contacts [mm] | 'precise' | {fmt(1e3 * wo['ee_z_rms_error_m'], 3)} "
+        f"| {fmt(1e3 * wi['ee_z_rms_error_m'], 3)} |",
+        "",
+        "## What agrees, what differs, and why",
+        "",
+    ]
+    lines += findings(wo, wi)
+    lines += [
+        "",
+        "## Impacts",
+        "",
+        "| phase | t [s] | desired [N] | peak [N] | impulse [N·s] | v [m/s] | m_eff [kg] "
+        "| w | own abs τ2 / abs τ4 [N·m] | touches |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, p in (("without", wo), ("with", wi)):
+        for e in p["impacts"]:
+            lines.append(
+                f"| {name} | {e['t_s']:.3f} | {e['desired_force_N']:.0f} | {e['peak_force_N']:.2f} | "
+                f"{e['impulse_Ns']:.4f} | {e['approach_speed_mps']:.4f} | {e['m_eff_kg']:.3f} | "
+                f"{e['w_at_contact']:.4g} | {e['tau_impact_peak'][1]:.2f} / {e['tau_impact_peak'][3]:.2f} | "
+                f"{e['touches']} |"
+            )
+    lines += ["", "Regenerate: `python -m preimpact_nodes.experiment run` (the README's main command runs it).", ""]
+    return "\n".join(lines)
+
+
+def findings(wo: dict[str, Any], wi: dict[str, Any]) -> list[str]:
+    """Plain statements computed from the numbers (no sentence here is fixed in advance)."""
+    out = []
+    t2 = (wo["peak_abs_tau"][1], wi["peak_abs_tau"][1])
+    t3 = (wo["peak_abs_tau"][2], wi["peak_abs_tau"][2])
+    d2 = "falls" if t2[1] < t2[0] else "rises"
+    d3 = "rises" if t3[1] > t3[0] else "falls"
+    agree2 = "as in the paper" if t2[1] < t2[0] else "unlike the paper (29.05 → 22.09)"
+    agree3 = "as in the paper" if t3[1] > t3[0] else "unlike the paper (2.53 → 10.48)"
+    out.append(
+        f"- Peak abs τ2 over the impact windows {d2} from {t2[0]:.2f} to {t2[1]:.2f} N·m ({agree2}); "
+        f"abs τ3 {d3} from {t3[0]:.2f} to {t3[1]:.2f} N·m ({agree3}). These peaks are dominated by the static "
+        "torque of the posture (gravity and the held rotor), which pre-configuration changes."
+    )
+    own = (float(np.mean(wo["tau_impact_peak_mean"])), float(np.mean(wi["tau_impact_peak_mean"])))
+    j2 = (wo["tau_impact_peak_mean"][1], wi["tau_impact_peak_mean"][1])
+    pn = [float(np.mean([e["tau_impact_peak"][1] / e["peak_force_N"] for e in p["impacts"]])) for p in (wo, wi)]
+    verdict = "reduces" if j2[1] < j2[0] and pn[1] < pn[0] else "does not reduce"
+    out.append(
+        f"- The impact's own load (peak abs(J_vᵀf) per joint, from MuJoCo's contact forces) on joint 2 is "
+        f"{j2[0]:.2f} N·m without and {j2[1]:.2f} N·m with pre-configuration ({pn[0]:.4f} → {pn[1]:.4f} N·m per "
+        f"newton); over all joints the mean is {own[0]:.2f} → {own[1]:.2f} N·m. So here pre-configuration "
+        f"{verdict} the impact's own load on joint 2; the spread over the joints (coefficient of variation) goes "
+        f"{wo['tau_impact_spread_cv']:.3f} → {wi['tau_impact_spread_cv']:.3f}."
+    )
+    w = [float(np.mean([e["w_at_contact"] for e in p["impacts"]])) for p in (wo, wi)]
+    m = [float(np.mean([e["m_eff_kg"] for e in p["impacts"]])) for p in (wo, wi)]
+    out.append(
+        f"- w at contact {'rises' if w[1] > w[0] else 'falls'} {w[0]:.4g} → {w[1]:.4g} (level 2 maximises it), "
+        f"while the effective mass along the impact normal goes {m[0]:.3f} → {m[1]:.3f} kg: Walker's measure "
+        "weighs all six directions of the tool's motion, not the one the impact comes from."
+    )
+    e = [100.0 * float(np.max(p["force_error_rel"])) for p in (wo, wi)]
+    out.append(
+        f"- Force tracking: worst error {e[0]:.1f} % without and {e[1]:.1f} % with pre-configuration, through the "
+        "map identified in calibration (the map carries m_eff, so the changed posture is accounted for)."
+    )
+    return out
+
+
+def gains_note(check: dict[str, Any] | None) -> str:
+    if check is None:
+        return "The paper's gains were not tried in this run."
+    return (
+        f"The paper's gains (K_qp = 10 I, K_qd = 2 I) were tried first on one sequence of three 20 N impacts "
+        f"(`results/gains_check/`): tool z tracking RMS {1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned "
+        f"approach speed {check['speed_ratio']:.2f}, peak forces {', '.join(f'{f:.1f}' for f in check['peaks'])} N "
+        f"for 20 N, {check['impacts']} of 3 impacts made contact. On the real Panda the same gains track because "
+        "the robot's own joint torque controller and friction compensation sit beneath them; in simulation they "
+        "leave the approach far behind its reference, so the experiments use Franka's example gains (`precise`, "
+        "K_p = 600/600/600/600/250/150/50, K_d = 50/50/50/20/20/20/10)."
+    )
+
+
+# -- drivers -------------------------------------------------------------------------------------------------
+def effort_limits(urdf: Path = DEFAULT_URDF) -> list[float]:
+    """The joint torque limits of the URDF's movable joints, in order (what the FMU saturates to)."""
+    import xml.etree.ElementTree as ET
+
+    limits = []
+    for joint in ET.parse(urdf).getroot().iter("joint"):
+        limit = joint.find("limit")
+        if joint.get("type") in ("revolute", "continuous", "prismatic") and limit is not None:
+            limits.append(float(limit.get("effort", "nan")))
+    if len(limits) != JOINTS or not all(math.isfinite(x) and x > 0 for x in limits):
+        raise ExperimentError(f"{urdf}: expected {JOINTS} finite effort limits, got {limits}")
+    return limits
+
+
+def gains_check(out: Path, payload_kg: float) -> dict[str, Any]:
+    """One sequence of three 20 N impacts with the paper's gains and the default map."""
+    schedule = Schedule([impact(1.0, TARGET, 20.0, 3)], [], 14.0, None)
+    plant = Plant(payload_kg)
+    run = run_file(out / "run.json", payload_kg, plant, Material(), "paper", schedule)
+    loop = closed_loop(out, run, plant)
+    rec = loop.record
+    impacts = group_impacts(cut_contacts(loop.physics))
+    approach = rec["phase"] == 3
+    ratio = math.nan
+    if approach.any():
+        ratio = float(
+            np.mean(np.abs(rec["tool.velocity[3]"][approach])) / np.mean(np.abs(rec["reference.velocity[3]"][approach]))
+        )
+    ez = rec["tool.position[3]"] - rec["reference.position[3]"]
+    result = {
+        "gains": "paper",
+        "ee_z_rms_error_m": float(np.sqrt(np.mean(ez**2))),
+        "speed_ratio": ratio,
+        "peaks": [i.peak for i in impacts],
+        "impacts": len(impacts),
+    }
+    (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
+    figure(out / "figure.png", loop, schedule, "The paper's gains in MuJoCo: one sequence of three 20 N impacts")
+    return result
+
+
+def run_experiment(
+    out: Path, exp: Experiment, gains: str, short: bool, note: str, plant: Plant | None = None, log: Any = print
+) -> dict[str, Any]:
+    plant = plant or Plant(exp.payload_kg)
+    n = len(calibration_schedule(short).impacts)
+    log(f"[{exp.name}] calibration: {n} impacts at two postures (the second pre-configured), several speeds ...")
+    identified = calibrate(out / "calibration", exp, plant, gains, short)
+    material = material_of(identified)
+    log(
+        f"[{exp.name}]   e = {material.restitution:.4f}, T0 = {1e3 * material.effective_duration:.3f} ms, "
+        f"mass exponent {material.mass_exponent:.3f}, speed exponent {material.speed_exponent:.3f} "
+        f"({identified['impacts']} impacts)"
+    )
+    schedule = experiment_schedule(short)
+    log(f"[{exp.name}] experiment: {schedule.duration_s:.0f} s simulated, t_m = {schedule.t_m} s ...")
+    run = run_file(out / "run.json", exp.payload_kg, plant, material, gains, schedule)
+    loop = closed_loop(out, run, plant)
+    phases = analyse(loop, schedule, effort_limits())
+    summary = {
+        "experiment": exp.name,
+        "payload_kg": exp.payload_kg,
+        "simulator": "MuJoCo " + mujoco_version() + " through preimpact-bridge (Zenoh) and PreImpact.fmu",
+        "gains": gains,
+        "gains_note": note,
+        "restitution_identified": material.restitution,
+        "map": material.parameters()
+        | {
+            "form": "T(m, v) = effective_duration (m/reference_mass)^mass_exponent "
+            "(v/reference_speed)^speed_exponent; impulse = T(m, v) · force"
+        },
+        "calibration": {
+            k: identified[k]
+            for k in (
+                "impacts",
+                "restitution_spread",
+                "duration_fit_rms",
+                "mass_exponent_identified",
+                "speed_exponent_identified",
+                "rejected",
+            )
+            if k in identified
+        },
+        "t_m_s": schedule.t_m,
+        "phases": phases,
+        "loop_wall_s": loop.wall_s,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (out / "summary.md").write_text(summary_md(summary))
+    figure(
+        out / "figure.png",
+        loop,
+        schedule,
+        f"{exp.name}: {exp.payload_kg} kg rotor in MuJoCo (cf. the paper's Fig. {4 if exp.name.endswith('1') else 5})",
+    )
+    for name, p in phases.items():
+        forces = ", ".join(f"{e['peak_force_N']:.1f}/{e['desired_force_N']:.0f}" for e in p["impacts"])
+        log(f"[{exp.name}]   {name}: peak/desired N {forces}; peak abs τ2 {p['peak_abs_tau'][1]:.2f} N·m")
+    log(f"[{exp.name}] wrote {out}/summary.json, summary.md, figure.png")
+    return summary
+
+
+def mujoco_version() -> str:
+    import mujoco
+
+    return str(mujoco.__version__)
+
+
+def run_main(a: argparse.Namespace) -> int:
+    t0 = time.monotonic()
+    note = gains_note(None)
+    if not a.short and a.gains == "precise" and not a.skip_gains_check:
+        print("[gains_check] the paper's gains on one sequence of three 20 N impacts ...", flush=True)
+        check = gains_check(a.out / "gains_check", EXPERIMENTS[0].payload_kg)
+        note = gains_note(check)
+        print(
+            f"[gains_check]   tool z RMS {1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned approach speed "
+            f"{check['speed_ratio']:.2f}, {check['impacts']} impacts, peaks {check['peaks']}",
+            flush=True,
+        )
+    for exp in EXPERIMENTS:
+        if a.only and exp.name not in a.only:
+            continue
+        run_experiment(a.out / exp.name, exp, a.gains, a.short, note, log=lambda s: print(s, flush=True))
+    print(f"done in {time.monotonic() - t0:.0f} s", flush=True)
+    return 0
+
+
+# -- sensitivity ---------------------------------------------------------------------------------------------
+def zeta_for_restitution(target: float) -> float:
+    """The node's damping ratio whose free rotor drop rebounds with restitution `target` (bisection)."""
+    lo, hi = 0.05, 2.0
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        e = calibration_drop(solref=(-(TABLE_OMEGA**2), -2.0 * mid * TABLE_OMEGA)).restitution
+        lo, hi = (mid, hi) if e > target else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+@dataclass
+class Variant:
+    name: str
+    plant: Plant
+    what: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def sensitivity(a: argparse.Namespace) -> int:
+    exp = EXPERIMENTS[0]
+    out: Path = a.out / "sensitivity"
+    nominal = Plant(exp.payload_kg)
+    e0 = calibration_drop(solref=(-(TABLE_OMEGA**2), -2.0 * CONTACT_ZETA * TABLE_OMEGA)).restitution
+    variants = [
+        Variant("nominal", nominal, "the calibrated scene"),
+        Variant("stiffness +50 %", replace(nominal, contact_omega=TABLE_OMEGA * math.sqrt(1.5)), "ω² × 1.5"),
+        Variant("stiffness −50 %", replace(nominal, contact_omega=TABLE_OMEGA * math.sqrt(0.5)), "ω² × 0.5"),
+        Variant("e +0.05", replace(nominal, contact_zeta=zeta_for_restitution(e0 + 0.05)), f"e {e0 + 0.05:.3f}"),
+        Variant("e −0.05", replace(nominal, contact_zeta=zeta_for_restitution(e0 - 0.05)), f"e {e0 - 0.05:.3f}"),
+        Variant("payload +10 %", replace(nominal, payload_kg=exp.payload_kg * 1.1), "simulated rotor 0.825 kg"),
+        Variant("payload −10 %", replace(nominal, payload_kg=exp.payload_kg * 0.9), "simulated rotor 0.675 kg"),
+        Variant("physics 0.05 ms", replace(nominal, physics_dt=5e-5), "MuJoCo step 0.05 ms"),
+        Variant(
+            "impact-load measure",
+            nominal,
+            "nominal; level 2 minimises the joint torque per newton along n̂ (beyond the paper)",
+            {"preconfiguration.measure": 1},
+        ),
+    ]
+    print("[sensitivity] calibration in the nominal scene ...", flush=True)
+    identified = calibrate(out / "calibration", exp, nominal, a.gains, short=False)
+    material = material_of(identified)
+    schedule = Schedule(
+        [
+            impact(1.0, TARGET, 20.0, 1),
+            impact(5.5, TARGET, 30.0, 1),
+            impact(15.0, TARGET, 20.0, 1),
+            impact(19.5, TARGET, 30.0, 1),
+        ],
+        [{"t": 11.0, "on": True}],
+        24.0,
+        11.0,
+    )
+    limits = effort_limits()
+    rows = []
+    for v in variants:
+        print(f"[sensitivity] {v.name} ({v.what}) ...", flush=True)
+        d = out / v.name.replace(" ", "_").replace("%", "pct").replace("−", "minus").replace("+", "plus")
+        run = run_file(d / "run.json", exp.payload_kg, v.plant, material, a.gains, schedule, v.extra)
+        phases = analyse(closed_loop(d, run, v.plant), schedule, limits)
+        rows.append((v, phases))
+    lines = [
+        "# Sensitivity of experiment 1 (MuJoCo) to what the controller does not know",
+        "",
+        f"The controller keeps the nominal calibration (e = {material.restitution:.4f}, T0 = "
+        f"{1e3 * material.effective_duration:.3f} ms, mass exponent {material.mass_exponent:.3f}, speed exponent "
+        f"{material.speed_exponent:.3f}) and payload {exp.payload_kg} kg; the simulator changes. Per phase one 20 N "
+        "and one 30 N impact.",
+        "",
+        "| variant | simulator | phase | peak / desired [N] | force error [%] | peak abs τ2 | peak abs τ3 "
+        "| own load abs τ2 [N·m] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for v, phases in rows:
+        for name, p in phases.items():
+            forces = ", ".join(f"{e['peak_force_N']:.1f}/{e['desired_force_N']:.0f}" for e in p["impacts"])
+            errors = ", ".join(
+                f"{100 * x:+.1f}"
+                for x in [(e["peak_force_N"] - e["desired_force_N"]) / e["desired_force_N"] for e in p["impacts"]]
+            )
+            lines.append(
+                f"| {v.name} | {v.what} | {name} | {forces} | {errors} | {p['peak_abs_tau'][1]:.2f} | "
+                f"{p['peak_abs_tau'][2]:.2f} | {p['tau_impact_peak_mean'][1]:.2f} |"
+            )
+    lines += ["", "Regenerate: `python -m preimpact_nodes.experiment sensitivity`.", ""]
+    (a.out / "sensitivity.md").write_text("\n".join(lines))
+    print(f"[sensitivity] wrote {a.out / 'sensitivity.md'}", flush=True)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="calibration and both experiments")
+    r.add_argument("--out", type=Path, default=ROOT / "results")
+    r.add_argument("--only", action="append", default=[], help="experiment_1 | experiment_2 (repeatable)")
+    r.add_argument("--short", action="store_true", help="one impact per phase and a short calibration (the test)")
+    r.add_argument("--gains", choices=sorted(GAINS), default="precise")
+    r.add_argument("--skip-gains-check", action="store_true", help="do not try the paper's gains first")
+    s = sub.add_parser("sensitivity", help="simulator parameters unlike the controller's assumptions")
+    s.add_argument("--out", type=Path, default=ROOT / "results")
+    s.add_argument("--gains", choices=sorted(GAINS), default="precise")
+    a = ap.parse_args(argv)
+    for name in getattr(a, "only", []):
+        if name not in {e.name for e in EXPERIMENTS}:
+            ap.error(f"--only {name}: not one of {', '.join(e.name for e in EXPERIMENTS)}")
+    try:
+        return run_main(a) if a.command == "run" else sensitivity(a)
+    except (ExperimentError, OSError, ValueError, KeyError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,86 @@
+"""The main job's pipeline end to end, shortened: calibration in MuJoCo, `preimpact identify`, experiment 1 with
+one impact per phase through preimpact-bridge and PreImpact.fmu, and the reports (bridge/python/preimpact_nodes/
+experiment.py). Checks the outputs, not the process: every key of summary.json present, values finite, each impact's
+peak force within 10 % of its request (the identified map at work), w at contact larger with pre-configuration than
+without (level 2 at work), the figure written.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+from conftest import ROOT, binary, fmu_path
+
+IMPACT_KEYS = {
+    "desired_force_N",
+    "peak_force_N",
+    "impulse_Ns",
+    "approach_speed_mps",
+    "m_eff_kg",
+    "w_at_contact",
+    "tau_impact_peak",
+}
+SUMMARY_KEYS = {
+    "experiment",
+    "payload_kg",
+    "simulator",
+    "gains",
+    "restitution_identified",
+    "map",
+    "phases",
+}
+MAP_KEYS = {"effective_duration", "mass_exponent", "speed_exponent", "reference_mass", "reference_speed"}
+
+
+def finite(x: Any, where: str) -> None:
+    if isinstance(x, dict):
+        for k, v in x.items():
+            finite(v, f"{where}.{k}")
+    elif isinstance(x, list):
+        for i, v in enumerate(x):
+            finite(v, f"{where}[{i}]")
+    elif isinstance(x, float):
+        assert math.isfinite(x), f"{where} = {x}"
+
+
+def test_short_experiment_through_the_whole_pipeline(tmp_path: Path) -> None:
+    fmu_path(2)  # fails with the reason when the FMU is not packaged
+    bridge = Path(os.environ.get("PREIMPACT_BRIDGE_BIN", ROOT / "target" / "debug" / "preimpact-bridge"))
+    assert bridge.is_file(), f"{bridge}: build it with `cargo build -p preimpact-bridge`"
+    env = {**os.environ, "PREIMPACT_BIN": str(binary()), "PREIMPACT_BRIDGE_BIN": str(bridge)}
+    cmd = [sys.executable, "-m", "preimpact_nodes.experiment", "run", "--short", "--only", "experiment_1"]
+    cmd += ["--out", str(tmp_path), "--skip-gains-check"]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "[experiment_1] calibration" in done.stdout, done.stdout  # progress is shown
+
+    out = tmp_path / "experiment_1"
+    summary = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= summary.keys(), summary.keys()
+    assert MAP_KEYS <= summary["map"].keys()
+    assert summary["payload_kg"] == 0.75
+    finite(summary, "summary")
+    assert 0.0 < summary["restitution_identified"] < 1.0
+    phases = summary["phases"]
+    assert set(phases) == {"without", "with"}, phases.keys()
+    for name, phase in phases.items():
+        assert len(phase["peak_abs_tau"]) == 7
+        assert phase["ee_z_rms_error_m"] >= 0.0
+        assert len(phase["impacts"]) == 1, f"{name}: {phase['impacts']}"
+        for impact in phase["impacts"]:
+            assert IMPACT_KEYS <= impact.keys(), impact.keys()
+            assert len(impact["tau_impact_peak"]) == 7
+            desired, peak = impact["desired_force_N"], impact["peak_force_N"]
+            assert abs(peak - desired) <= 0.1 * desired, f"{name}: {peak:.2f} N for {desired} N"
+    w = [phases[p]["impacts"][0]["w_at_contact"] for p in ("without", "with")]
+    assert w[1] > w[0], f"w at contact {w[0]} without, {w[1]} with pre-configuration"
+    md = (out / "summary.md").read_text()
+    assert "29.05" in md and "What agrees, what differs" in md
+    png = (out / "figure.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000

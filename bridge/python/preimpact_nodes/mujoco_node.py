@@ -119,12 +119,15 @@ def calibration_drop(
     solref: tuple[float, float] | None = None,
     gravity: float = 0.0,
 ) -> Drop:
-    """Drops a free rotor (the node's cylinder, flat face down) at `speed` onto the node's table and
+    """Drops a free rotor (the node's cylinder, its crowned face down) at `speed` onto the node's table and
     measures its restitution and contact duration in the node's contact model (gravity on)."""
     spec = mujoco.MjSpec()
     spec.option.timestep = physics_dt
     spec.option.gravity = [0.0, 0.0, -gravity]
-    body = spec.worldbody.add_body(name="rotor", pos=[0.5, 0.0, TABLE_TOP + ROTOR_HALF_LENGTH + 1e-4])
+    # Face down, as on the arm (the tool's z points at the table): the crowned face touches first.
+    body = spec.worldbody.add_body(
+        name="rotor", pos=[0.5, 0.0, TABLE_TOP + ROTOR_HALF_LENGTH + 1e-4], quat=[0.0, 1.0, 0.0, 0.0]
+    )
     body.add_freejoint()
     add_rotor(body, mass)
     add_table(spec, solref)
@@ -160,6 +163,7 @@ class Scene:
 
 def build_scene(urdf: Path, physics_dt: float, payload_mass: float, solref: tuple[float, float] | None = None) -> Scene:
     spec = mujoco.MjSpec.from_file(str(urdf))
+    spec.compiler.discardvisual = False  # keep the rotor's cylinder (mass, no collision: add_rotor)
     spec.option.timestep = physics_dt
     spec.option.gravity = [0.0, 0.0, -9.81]
     tool = spec.body(TOOL_BODY)

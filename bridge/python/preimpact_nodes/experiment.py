@@ -642,14 +642,17 @@ def findings(wo: dict[str, Any], wi: dict[str, Any]) -> list[str]:
 def gains_note(check: dict[str, Any] | None) -> str:
     if check is None:
         return "The paper's gains were not tried in this run."
+    peaks = ", ".join(f"{f:.1f}" for f in check["peaks"])
     return (
-        f"The paper's gains (K_qp = 10 I, K_qd = 2 I) were tried first on one sequence of three 20 N impacts "
-        f"(`results/gains_check/`): tool z tracking RMS {1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned "
-        f"approach speed {check['speed_ratio']:.2f}, peak forces {', '.join(f'{f:.1f}' for f in check['peaks'])} N "
-        f"for 20 N, {check['impacts']} of 3 impacts made contact. On the real Panda the same gains track because "
-        "the robot's own joint torque controller and friction compensation sit beneath them; in simulation they "
-        "leave the approach far behind its reference, so the experiments use Franka's example gains (`precise`, "
-        "K_p = 600/600/600/600/250/150/50, K_d = 50/50/50/20/20/20/10)."
+        "The paper's gains (K_qp = 10 I, K_qd = 2 I) were tried first on one sequence of three 20 N impacts with "
+        f"experiment 1's calibrated map (`results/gains_check/`): tool z tracking RMS "
+        f"{1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned approach speed {check['speed_ratio']:.2f}, "
+        f"{check['impacts']} contacts with peaks {peaks} N. The paper reports precise tracking with these gains on "
+        "the real robot; in this simulation they do not track (its figure: the tool lags the 3 s move to the "
+        "pre-impact pose, overshoots it into the table — the first contact, unplanned — and oscillates about the "
+        "approaches), so "
+        "the experiments use Franka's example gains (`precise`: K_p = 600/600/600/600/250/150/50, "
+        "K_d = 50/50/50/50/30/25/15)."
     )
 
 
@@ -668,11 +671,11 @@ def effort_limits(urdf: Path = DEFAULT_URDF) -> list[float]:
     return limits
 
 
-def gains_check(out: Path, payload_kg: float) -> dict[str, Any]:
-    """One sequence of three 20 N impacts with the paper's gains and the default map."""
-    schedule = Schedule([impact(1.0, TARGET, 20.0, 3)], [], 14.0, None)
+def gains_check(out: Path, payload_kg: float, material: Material) -> dict[str, Any]:
+    """One sequence of three 20 N impacts with the paper's gains and `material` (experiment 1's calibration)."""
+    schedule = Schedule([impact(1.0, TARGET, 20.0, 3)], [], 16.0, None)
     plant = Plant(payload_kg)
-    run = run_file(out / "run.json", payload_kg, plant, Material(), "paper", schedule)
+    run = run_file(out / "run.json", payload_kg, plant, material, "paper", schedule)
     loop = closed_loop(out, run, plant)
     rec = loop.record
     impacts = group_impacts(cut_contacts(loop.physics))
@@ -695,13 +698,22 @@ def gains_check(out: Path, payload_kg: float) -> dict[str, Any]:
     return result
 
 
-def run_experiment(
-    out: Path, exp: Experiment, gains: str, short: bool, note: str, plant: Plant | None = None, log: Any = print
-) -> dict[str, Any]:
-    plant = plant or Plant(exp.payload_kg)
+def run_calibration(out: Path, exp: Experiment, gains: str, short: bool, log: Any = print) -> dict[str, Any]:
     n = len(calibration_schedule(short).impacts)
     log(f"[{exp.name}] calibration: {n} impacts at two postures (the second pre-configured), several speeds ...")
-    identified = calibrate(out / "calibration", exp, plant, gains, short)
+    return calibrate(out / "calibration", exp, Plant(exp.payload_kg), gains, short)
+
+
+def run_experiment(
+    out: Path,
+    exp: Experiment,
+    gains: str,
+    short: bool,
+    note: str,
+    identified: dict[str, Any],
+    log: Any = print,
+) -> dict[str, Any]:
+    plant = Plant(exp.payload_kg)
     material = material_of(identified)
     log(
         f"[{exp.name}]   e = {material.restitution:.4f}, T0 = {1e3 * material.effective_duration:.3f} ms, "
@@ -765,19 +777,22 @@ def mujoco_version() -> str:
 def run_main(a: argparse.Namespace) -> int:
     t0 = time.monotonic()
     note = gains_note(None)
-    if not a.short and a.gains == "precise" and not a.skip_gains_check:
-        print("[gains_check] the paper's gains on one sequence of three 20 N impacts ...", flush=True)
-        check = gains_check(a.out / "gains_check", EXPERIMENTS[0].payload_kg)
-        note = gains_note(check)
-        print(
-            f"[gains_check]   tool z RMS {1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned approach speed "
-            f"{check['speed_ratio']:.2f}, {check['impacts']} impacts, peaks {check['peaks']}",
-            flush=True,
-        )
+    log = lambda s: print(s, flush=True)  # noqa: E731
     for exp in EXPERIMENTS:
         if a.only and exp.name not in a.only:
             continue
-        run_experiment(a.out / exp.name, exp, a.gains, a.short, note, log=lambda s: print(s, flush=True))
+        out = a.out / exp.name
+        identified = run_calibration(out, exp, a.gains, a.short, log)
+        if exp is EXPERIMENTS[0] and not a.short and a.gains == "precise" and not a.skip_gains_check:
+            log("[gains_check] the paper's gains on one sequence of three 20 N impacts, experiment 1's map ...")
+            check = gains_check(a.out / "gains_check", exp.payload_kg, material_of(identified))
+            note = gains_note(check)
+            peaks = ", ".join(f"{p:.1f}" for p in check["peaks"])
+            log(
+                f"[gains_check]   tool z RMS {1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned approach "
+                f"speed {check['speed_ratio']:.2f}, {check['impacts']} impacts, peaks {peaks} N"
+            )
+        run_experiment(out, exp, a.gains, a.short, note, identified, log)
     print(f"done in {time.monotonic() - t0:.0f} s", flush=True)
     return 0
 
@@ -825,16 +840,18 @@ def sensitivity(a: argparse.Namespace) -> int:
     print("[sensitivity] calibration in the nominal scene ...", flush=True)
     identified = calibrate(out / "calibration", exp, nominal, a.gains, short=False)
     material = material_of(identified)
+    # Per phase a 20 N and a 30 N impact, each request after the previous one's retreat (a 3 s move, a ≤ 2 s
+    # approach, the 1 s retreat); t_m between the phases.
     schedule = Schedule(
         [
             impact(1.0, TARGET, 20.0, 1),
-            impact(5.5, TARGET, 30.0, 1),
-            impact(15.0, TARGET, 20.0, 1),
-            impact(19.5, TARGET, 30.0, 1),
+            impact(8.0, TARGET, 30.0, 1),
+            impact(16.0, TARGET, 20.0, 1),
+            impact(23.0, TARGET, 30.0, 1),
         ],
-        [{"t": 11.0, "on": True}],
-        24.0,
-        11.0,
+        [{"t": 14.0, "on": True}],
+        31.0,
+        14.0,
     )
     limits = effort_limits()
     rows = []
@@ -853,19 +870,22 @@ def sensitivity(a: argparse.Namespace) -> int:
         "and one 30 N impact.",
         "",
         "| variant | simulator | phase | peak / desired [N] | force error [%] | peak abs τ2 | peak abs τ3 "
-        "| own load abs τ2 [N·m] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| own abs τ2 per newton [N·m/N] | m_eff [kg] | w at contact |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for v, phases in rows:
         for name, p in phases.items():
-            forces = ", ".join(f"{e['peak_force_N']:.1f}/{e['desired_force_N']:.0f}" for e in p["impacts"])
+            imps = p["impacts"]
+            forces = ", ".join(f"{e['peak_force_N']:.1f}/{e['desired_force_N']:.0f}" for e in imps)
             errors = ", ".join(
-                f"{100 * x:+.1f}"
-                for x in [(e["peak_force_N"] - e["desired_force_N"]) / e["desired_force_N"] for e in p["impacts"]]
+                f"{100 * (e['peak_force_N'] - e['desired_force_N']) / e['desired_force_N']:+.1f}" for e in imps
             )
+            per_n = float(np.mean([e["tau_impact_peak"][1] / e["peak_force_N"] for e in imps]))
+            m_eff = float(np.mean([e["m_eff_kg"] for e in imps]))
+            w = float(np.mean([e["w_at_contact"] for e in imps]))
             lines.append(
                 f"| {v.name} | {v.what} | {name} | {forces} | {errors} | {p['peak_abs_tau'][1]:.2f} | "
-                f"{p['peak_abs_tau'][2]:.2f} | {p['tau_impact_peak_mean'][1]:.2f} |"
+                f"{p['peak_abs_tau'][2]:.2f} | {per_n:.4f} | {m_eff:.3f} | {w:.4g} |"
             )
     lines += ["", "Regenerate: `python -m preimpact_nodes.experiment sensitivity`.", ""]
     (a.out / "sensitivity.md").write_text("\n".join(lines))

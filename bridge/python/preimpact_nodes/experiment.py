@@ -79,6 +79,7 @@ TABLE_OMEGA: Final = 150.0
 # impacts (with 1 cm: 2.7 s at 7.5 mm/s for 20 N; a slower approach pushes the next impact back).
 PRE_IMPACT_HEIGHT: Final = 0.01
 SEQUENCE_SPACING_S: Final = 16.0  # a 3 s move and three impacts ~3.7 s apart
+TYPICAL_M_EFF_KG: Final = 7.0  # the Panda's effective mass along z at these postures, to space the calibration
 
 
 @dataclass(frozen=True)
@@ -128,7 +129,8 @@ def calibration_schedule(short: bool = False) -> Schedule:
             pre.append({"t": t - 0.5, "on": True})
         for f in forces:
             impacts.append(impact(t, target, f, 1))
-            speed = Material().effective_duration * f / (1.22 * 7.0)
+            default = Material()
+            speed = default.effective_duration * f / ((1.0 + default.restitution) * TYPICAL_M_EFF_KG)
             t += 3.0 + max(0.5, 2.0 * PRE_IMPACT_HEIGHT / speed) + 1.5
     return Schedule(impacts, pre, t + 0.5, None)
 
@@ -347,17 +349,22 @@ def group_impacts(contacts: list[Contact]) -> list[Impact]:
     return impacts
 
 
+def at_steps(record: dict[str, Array], name: str, times: Array) -> Array:
+    """The recorded values of `name` at the steps whose periods hold `times`."""
+    k = np.clip(np.searchsorted(record["t"], times, side="right") - 1, 0, len(record["t"]) - 1)
+    return record[name][k]
+
+
 def at(record: dict[str, Array], name: str, t: float) -> float:
     """The recorded value of `name` at the step whose period holds t."""
-    k = int(np.clip(np.searchsorted(record["t"], t, side="right") - 1, 0, len(record["t"]) - 1))
-    return float(record[name][k])
+    return float(at_steps(record, name, np.array([t]))[0])
 
 
 # -- calibration ---------------------------------------------------------------------------------------------
 def identify_log(loop: Loop, path: Path) -> Path:
     """The `t,v_n,f_n,m_eff` log `preimpact identify` reads: the physics log with the FMU's m_eff at each sample."""
     p = loop.physics
-    m = np.array([at(loop.record, "effective_mass", float(t)) for t in p["t"]])
+    m = at_steps(loop.record, "effective_mass", p["t"])
     rows = np.stack([p["t"], p["tool_vz"], p["fn"], m], axis=1)
     np.savetxt(path, rows, fmt="%.17g", delimiter=",", header="t,v_n,f_n,m_eff", comments="")
     return path
@@ -424,7 +431,8 @@ def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float]) -> dict[str
         window = np.zeros(len(t), dtype=bool)
         for i in mine:
             window |= (t >= i.first.t_on - WINDOW_BEFORE_S) & (t <= i.first.t_off + WINDOW_AFTER_S)
-        in_phase = np.array([phase_of(float(x), schedule.t_m) == name for x in t])
+        without = t < schedule.t_m if schedule.t_m is not None else np.full(len(t), True)
+        in_phase = without if name == "without" else ~without
         if schedule.t_m is not None and name == "with":
             in_phase &= t >= schedule.t_m + 1.0  # after the β ramp
         # Tracking of z away from contacts (the surface, not the controller, stops the tool there).
@@ -466,6 +474,14 @@ def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float]) -> dict[str
 
 
 # -- reports -------------------------------------------------------------------------------------------------
+def impacts_mean(phase: dict[str, Any], key: str, joint: int | None = None) -> float:
+    """The mean over a phase's impacts of `key`, or with `joint` of that joint's `tau_impact_peak` per newton of
+    peak force."""
+    if joint is None:
+        return float(np.mean([e[key] for e in phase["impacts"]]))
+    return float(np.mean([e[key][joint] / e["peak_force_N"] for e in phase["impacts"]]))
+
+
 def figure(path: Path, loop: Loop, schedule: Schedule, title: str) -> None:
     """Fig. 4/5's rows: joint torques; impact force with the desired levels; tool z and its reference; tool z
     velocity and its reference; plus w(t). t_m is marked."""
@@ -549,7 +565,7 @@ def summary_md(summary: dict[str, Any]) -> str:
         return float(p["tau_impact_peak_mean"][j])
 
     def per_newton(p: dict[str, Any], j: int) -> float:
-        return float(np.mean([e["tau_impact_peak"][j] / e["peak_force_N"] for e in p["impacts"]]))
+        return impacts_mean(p, "tau_impact_peak", j)
 
     lines += [
         "| quantity | paper, exp. 1: without → with | simulation: without | simulation: with |",
@@ -568,10 +584,9 @@ def summary_md(summary: dict[str, Any]) -> str:
         f"| {fmt(wi['tau_impact_peak_max_over_limit'], 3)} |",
         f"| spread of own loads over joints (CV, lower is more even) | 'uniform' | "
         f"{fmt(wo['tau_impact_spread_cv'], 3)} | {fmt(wi['tau_impact_spread_cv'], 3)} |",
-        f"| m_eff along −z at contact, mean [kg] | — | {fmt(np.mean([e['m_eff_kg'] for e in wo['impacts']]), 3)} "
-        f"| {fmt(np.mean([e['m_eff_kg'] for e in wi['impacts']]), 3)} |",
-        f"| w at contact, mean | — | {np.mean([e['w_at_contact'] for e in wo['impacts']]):.4g} "
-        f"| {np.mean([e['w_at_contact'] for e in wi['impacts']]):.4g} |",
+        f"| m_eff along −z at contact, mean [kg] | — | {fmt(impacts_mean(wo, 'm_eff_kg'), 3)} "
+        f"| {fmt(impacts_mean(wi, 'm_eff_kg'), 3)} |",
+        f"| w at contact, mean | — | {impacts_mean(wo, 'w_at_contact'):.4g} | {impacts_mean(wi, 'w_at_contact'):.4g} |",
         f"| tool z tracking RMS away from contacts [mm] | 'precise' | {fmt(1e3 * wo['ee_z_rms_error_m'], 3)} "
         f"| {fmt(1e3 * wi['ee_z_rms_error_m'], 3)} |",
         "",
@@ -615,7 +630,7 @@ def findings(wo: dict[str, Any], wi: dict[str, Any]) -> list[str]:
     )
     own = (float(np.mean(wo["tau_impact_peak_mean"])), float(np.mean(wi["tau_impact_peak_mean"])))
     j2 = (wo["tau_impact_peak_mean"][1], wi["tau_impact_peak_mean"][1])
-    pn = [float(np.mean([e["tau_impact_peak"][1] / e["peak_force_N"] for e in p["impacts"]])) for p in (wo, wi)]
+    pn = [impacts_mean(p, "tau_impact_peak", 1) for p in (wo, wi)]
     verdict = "reduces" if j2[1] < j2[0] and pn[1] < pn[0] else "does not reduce"
     out.append(
         f"- The impact's own load (peak abs(J_vᵀf) per joint, from MuJoCo's contact forces) on joint 2 is "
@@ -624,8 +639,8 @@ def findings(wo: dict[str, Any], wi: dict[str, Any]) -> list[str]:
         f"{verdict} the impact's own load on joint 2; the spread over the joints (coefficient of variation) goes "
         f"{wo['tau_impact_spread_cv']:.3f} → {wi['tau_impact_spread_cv']:.3f}."
     )
-    w = [float(np.mean([e["w_at_contact"] for e in p["impacts"]])) for p in (wo, wi)]
-    m = [float(np.mean([e["m_eff_kg"] for e in p["impacts"]])) for p in (wo, wi)]
+    w = [impacts_mean(p, "w_at_contact") for p in (wo, wi)]
+    m = [impacts_mean(p, "m_eff_kg") for p in (wo, wi)]
     out.append(
         f"- w at contact {'rises' if w[1] > w[0] else 'falls'} {w[0]:.4g} → {w[1]:.4g} (level 2 maximises it), "
         f"while the effective mass along the impact normal goes {m[0]:.3f} → {m[1]:.3f} kg: Walker's measure "
@@ -880,9 +895,9 @@ def sensitivity(a: argparse.Namespace) -> int:
             errors = ", ".join(
                 f"{100 * (e['peak_force_N'] - e['desired_force_N']) / e['desired_force_N']:+.1f}" for e in imps
             )
-            per_n = float(np.mean([e["tau_impact_peak"][1] / e["peak_force_N"] for e in imps]))
-            m_eff = float(np.mean([e["m_eff_kg"] for e in imps]))
-            w = float(np.mean([e["w_at_contact"] for e in imps]))
+            per_n = impacts_mean(p, "tau_impact_peak", 1)
+            m_eff = impacts_mean(p, "m_eff_kg")
+            w = impacts_mean(p, "w_at_contact")
             lines.append(
                 f"| {v.name} | {v.what} | {name} | {forces} | {errors} | {p['peak_abs_tau'][1]:.2f} | "
                 f"{p['peak_abs_tau'][2]:.2f} | {per_n:.4f} | {m_eff:.3f} | {w:.4g} |"

@@ -5,10 +5,12 @@
 //! force while pressing steadily. `cargo nextest run --test contact_observer --no-capture` prints
 //! the figures.
 
+mod common;
+
 use preimpact::control::{Controller, PayloadSpec, Scenario, ScheduledImpact};
 use preimpact::plan::{ContactDetection, Phase};
-use preimpact::sim::{RigidSim, SimSettings, Table};
-use preimpact::{Data, Payload};
+use preimpact::sim::{RigidSim, Table};
+use preimpact::Data;
 
 const READY: [f64; 7] = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
 const NOMINAL: f64 = 0.1;
@@ -37,18 +39,7 @@ fn impact_at(t: f64, force: f64) -> ScheduledImpact {
 }
 
 fn rig(scenario: Scenario, table: Option<Table>) -> (Controller, RigidSim) {
-    let ctl = Controller::new(scenario).unwrap();
-    let model = ctl.model().clone();
-    let tool = model.frame_id(preimpact::sample_models::PANDA_TCP).unwrap();
-    let mut data = Data::new(&model);
-    data.set_payload(&model, tool, Payload::point_mass(MASS, [0.0; 3].into()))
-        .unwrap();
-    let settings = SimSettings {
-        table,
-        ..Default::default()
-    };
-    let sim = RigidSim::new(model, data, tool, &READY, settings).unwrap();
-    (ctl, sim)
+    common::closed_loop_rig(scenario, MASS, &READY, table)
 }
 
 struct Touch {
@@ -227,24 +218,21 @@ fn the_contact_point_is_where_the_scenario_puts_it() {
     let mut sc = scenario(vec![impact_at(0.2, 20.0)]);
     sc.contact_offset = [0.0, 0.0, 0.0125];
     let dt = sc.control_period;
-    let mut ctl = Controller::new(sc).unwrap();
+    let table = Table {
+        height: NOMINAL,
+        ..Table::default()
+    };
+    let (mut ctl, mut sim) = rig(sc, Some(table));
     let model = ctl.model().clone();
     let tcp = model.frame_id(preimpact::sample_models::PANDA_TCP).unwrap();
     let face = model
         .frame_id(&format!("{}_contact", preimpact::sample_models::PANDA_TCP))
         .unwrap();
-    let mut data = Data::new(&model);
-    data.set_payload(&model, tcp, Payload::point_mass(MASS, [0.0; 3].into()))
-        .unwrap();
-    let table = Table {
-        height: NOMINAL,
-        ..Table::default()
-    };
-    let settings = SimSettings {
-        table: Some(table),
-        ..Default::default()
-    };
-    let mut sim = RigidSim::new(model.clone(), data, face, &READY, settings).unwrap();
+    assert_eq!(
+        ctl.contact_frame(),
+        face,
+        "the simulator's table touches the face"
+    );
     let mut check = Data::new(&model);
     let mut touched = None;
     for k in 0..8000 {

@@ -2,14 +2,14 @@
 //! central differences, and in closed loop with the built-in simulator it lowers the impact's own
 //! joint torques per newton where Walker's measure does not have to.
 
+mod common;
+
 use nalgebra::{Matrix6xX, Vector3};
 use preimpact::algorithm::{compute_mass_and_gravity, frame_jacobian};
-use preimpact::control::{
-    Controller, PayloadSpec, PreconfigurationMeasure, Scenario, ScheduledImpact,
-};
-use preimpact::sim::{RigidSim, SimSettings, Table};
+use preimpact::control::{PayloadSpec, PreconfigurationMeasure, Scenario, ScheduledImpact};
+use preimpact::sim::Table;
 use preimpact::tasks::{impact_load, ImpactLoadWorkspace};
-use preimpact::{sample_models, Data, Model, Payload};
+use preimpact::{sample_models, Data, Model};
 
 fn load_at(
     model: &Model,
@@ -79,22 +79,15 @@ fn loads_at_contact(measure: PreconfigurationMeasure, beta: f64) -> (f64, f64) {
     sc.preconfiguration.beta = beta;
     sc.preconfiguration.active = true;
     let dt = sc.control_period;
-    let mut ctl = Controller::new(sc).unwrap();
+    let table = Table {
+        height: 0.1,
+        ..Table::default()
+    };
+    let q0 = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
+    let (mut ctl, mut sim) = common::closed_loop_rig(sc, 0.75, &q0, Some(table));
     let model = ctl.model().clone();
     let tool = model.frame_id(sample_models::PANDA_TCP).unwrap();
     let limits = model.effort_limit();
-    let mut data = Data::new(&model);
-    data.set_payload(&model, tool, Payload::point_mass(0.75, [0.0; 3].into()))
-        .unwrap();
-    let settings = SimSettings {
-        table: Some(Table {
-            height: 0.1,
-            ..Table::default()
-        }),
-        ..Default::default()
-    };
-    let q0 = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
-    let mut sim = RigidSim::new(model.clone(), data, tool, &q0, settings).unwrap();
     let mut check = Data::new(&model);
     let mut j = Matrix6xX::zeros(7);
     let (mut ell, mut j2, mut samples) = (0.0, 0.0, 0usize);

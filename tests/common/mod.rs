@@ -123,3 +123,27 @@ pub fn proptest_cases(cases: u32) -> proptest::test_runner::Config {
     };
     proptest::test_runner::Config::with_cases(cases.saturating_mul(scale))
 }
+
+/// A controller built from `scenario` and the built-in simulator of its model, starting at rest at
+/// `q0`: the payload a point mass of `payload_kg` at the tool frame's origin (as the scenario's
+/// `payload` should say), the table, if any, touching the controller's contact point.
+pub fn closed_loop_rig(
+    scenario: preimpact::control::Scenario,
+    payload_kg: f64,
+    q0: &[f64],
+    table: Option<preimpact::sim::Table>,
+) -> (preimpact::control::Controller, preimpact::sim::RigidSim) {
+    let ctl = preimpact::control::Controller::new(scenario).unwrap();
+    let model = ctl.model().clone();
+    let tool = model.frame_id(sample_models::PANDA_TCP).unwrap();
+    let mut data = preimpact::Data::new(&model);
+    let payload = preimpact::Payload::point_mass(payload_kg, [0.0; 3].into());
+    data.set_payload(&model, tool, payload).unwrap();
+    let settings = preimpact::sim::SimSettings {
+        table,
+        ..Default::default()
+    };
+    let contact = ctl.contact_frame();
+    let sim = preimpact::sim::RigidSim::new(model, data, contact, q0, settings).unwrap();
+    (ctl, sim)
+}

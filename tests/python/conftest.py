@@ -38,6 +38,25 @@ def cli_json(*args: str) -> dict[str, Any]:
     return out
 
 
+def assert_absolute_schedule(stats: dict[str, Any], steps: int, step_ns: int) -> None:
+    """A node's realtime run kept an absolute schedule (period k starts at t0 + k·Δt), checked from its own
+    stats in a way that holds on a loaded machine too.
+
+    Never faster than real time. And the wall time exceeds max(simulated time, the node's working time) by
+    little: a relative schedule (sleep Δt after each period's work) would exceed it by min(simulated time,
+    working time), all of it, whatever the machine's speed; an absolute one only by the last periods' lateness.
+    """
+    rtf = stats["real_time_factor"]
+    sim_s = steps * step_ns * 1e-9
+    wall_s = sim_s / rtf
+    cost = stats["step_cost_us"]
+    work_s = steps * (cost["physics"] + cost["wait"] + cost["node"]) * 1e-6
+    assert rtf <= 1.02, f"ran faster than real time: {stats}"
+    excess = wall_s - max(sim_s, work_s)
+    bound = 0.5 * min(sim_s, work_s) + 3 * step_ns * 1e-9
+    assert excess <= bound, f"wall {wall_s:.3f} s for {sim_s:.3f} s simulated and {work_s:.3f} s of work: {stats}"
+
+
 @pytest.fixture(scope="session")
 def root() -> Path:
     return ROOT

@@ -31,7 +31,7 @@ from bridge_support import (
     wait_for,
     write_run_file,
 )
-from conftest import cli_json
+from conftest import assert_absolute_schedule, cli_json
 
 # The node's rotor: COM at the tool frame, its face (the contact point) ROTOR_OVERHANG beyond it.
 PAYLOAD = {
@@ -209,5 +209,5 @@ def test_realtime_pacing_keeps_an_absolute_schedule(procs: Procs, tmp_path: Path
     assert bridge.wait(30) == 0, bridge.output()
     sim = json.loads(stats_path.read_text())
     # On an absolute schedule the run cannot be faster than real time, and late periods do not accumulate.
-    assert 0.9 < sim["real_time_factor"] <= 1.01, sim
+    assert_absolute_schedule(sim, steps, 1_000_000)  # write_run_file's period
     assert sim["applied"] + sim["missed"] == steps and sim["missed"] < steps // 2, sim

@@ -212,7 +212,6 @@ def test_node_process_runs_against_a_fake_bridge(tmp_path: Path) -> None:
             wall = time.perf_counter() - t0
             st = result["stats"]
             assert st["applied"] == steps and st["missed"] == 0, st
-            assert st["real_time_factor"] > 1.0, f"slower than real time: {st}"
             print(f"rtf {steps / 1000 / wall:.2f} (bridge side), node stats {json.dumps(st)}")
             # The logs are written right after the stop ACK, the stats file last.
             deadline = time.monotonic() + 20

@@ -23,6 +23,8 @@ from preimpact_nodes.fake_bridge import FakeBridge
 from preimpact_nodes.node import ConfigError, FloatArray, HoldFn, Node, RunConfig, RunRecord
 from preimpact_nodes.protocol import SimState, State
 
+from conftest import assert_absolute_schedule
+
 N = 3
 STEP_NS = 1_000_000
 LIMITS = np.array([5.0, 5.0, 5.0])
@@ -377,9 +379,9 @@ def test_realtime_pacing_on_an_absolute_schedule() -> None:
         wall = time.perf_counter() - start_wall
         assert stats["applied"] + stats["missed"] == steps
         assert wall >= steps * STEP_NS * 1e-9 * 0.98, f"ran faster than real time: {wall:.3f} s"
-        assert 0.85 <= stats["real_time_factor"] <= 1.02, stats
-        # Overruns are load-dependent (counted, not prevented); what the absolute schedule guarantees is the
-        # real-time factor above: late periods catch up instead of pushing the rest back.
+        # Overruns are load-dependent (counted, not prevented); what the absolute schedule guarantees is that
+        # late periods catch up instead of pushing the rest back.
+        assert_absolute_schedule(stats, steps, STEP_NS)
         assert 0 <= stats["overruns"] <= steps // 2, stats
 
 

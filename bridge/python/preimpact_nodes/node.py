@@ -171,6 +171,7 @@ class Counters:
     sim_ns: int = 0
     physics_ns: int = 0
     wait_ns: int = 0
+    pacing_ns: int = 0
     loop_ns: int = 0
 
     def as_stats(self) -> dict[str, Any]:
@@ -198,11 +199,13 @@ class Counters:
             "rtt_us": pct,
             "real_time_factor": self.sim_ns / elapsed if elapsed > 0 and self.sim_ns > 0 else None,
             # The node's own cost per period, µs: physics (plant.step), waiting for the command (state
-            # published → command accepted: the bridge and two hops), and the rest (codec, zenoh put, log).
+            # published → command accepted: the bridge and two hops), sleeping for the period's slot
+            # (realtime pacing only), and the rest (codec, zenoh put, log).
             "step_cost_us": {
                 "physics": self.physics_ns / n / 1e3,
                 "wait": self.wait_ns / n / 1e3,
-                "node": max(self.loop_ns - self.physics_ns - self.wait_ns, 0) / n / 1e3,
+                "pacing": self.pacing_ns / n / 1e3,
+                "node": max(self.loop_ns - self.physics_ns - self.wait_ns - self.pacing_ns, 0) / n / 1e3,
             },
         }
 
@@ -519,6 +522,7 @@ class Node:
                 now = clock()
                 if slot > now:
                     time.sleep((slot - now) / 1e9)
+                    c.pacing_ns += clock() - now
                 period_end = t0 + ((t_next if t_next is not None else t_k + cfg.step_ns) - t_first)
                 if clock() > period_end:
                     c.overruns += 1

@@ -422,7 +422,7 @@ fn hertz_impacts_give_the_hertz_exponents() {
     assert!(id.duration_fit_rms < 0.02, "rms {}", id.duration_fit_rms);
     // The controller's use of the map at masses between the calibration's (measured: +0.4 %),
     // where a constant T (the exponents dropped) misses by more than the tolerance.
-    let material = id.material().unwrap();
+    let material = id.material(0.0).unwrap();
     let constant = ImpactMaterial {
         mass_exponent: 0.0,
         speed_exponent: 0.0,
@@ -464,7 +464,7 @@ fn mass_normalised_impacts_give_zero_exponents() {
         "e {} vs {e}",
         id.restitution
     );
-    let material = id.material().unwrap();
+    let material = id.material(0.0).unwrap();
     for m in [4.7, 6.3, 7.9] {
         let (err, v) = force_reproduced(&material, mass_normalised, m);
         check_inside(m, v);
@@ -583,7 +583,7 @@ fn exponents_outside_the_materials_domain_are_errors() {
     let points = grid(&MASSES, &SPEEDS);
     let id = identify(&power_law(&points, 1.9, 0.45)).unwrap();
     assert!((id.mass_exponent - 1.9).abs() < 1e-9 && (id.speed_exponent - 0.45).abs() < 1e-9);
-    id.material().unwrap();
+    id.material(0.0).unwrap();
     let msg = identify(&power_law(&points, 2.5, -0.2))
         .unwrap_err()
         .to_string();
@@ -643,7 +643,7 @@ fn the_material_is_the_identification() {
     assert!(id3.rejected.is_empty(), "{:?}", id3.rejected);
     let t_geo = geometric_mean(three.iter().map(|s| s.impulse / s.peak_force));
     assert!((id3.effective_duration / t_geo - 1.0).abs() < 1e-12);
-    let m = id.material().unwrap();
+    let m = id.material(0.0).unwrap();
     assert_eq!(
         (
             m.restitution,
@@ -674,7 +674,7 @@ fn the_material_is_the_identification() {
     }
     let msg = identify(&bouncy)
         .unwrap()
-        .material()
+        .material(0.0)
         .unwrap_err()
         .to_string();
     assert!(msg.contains("restitution"), "{msg}");

@@ -156,7 +156,7 @@ fn identify_fits_the_map_and_prints_the_librarys_fields() {
     );
     assert_eq!(
         out["material"],
-        serde_json::to_value(id.material().unwrap()).unwrap()
+        serde_json::to_value(id.material(0.0).unwrap()).unwrap()
     );
     assert!((out["mass_exponent"].as_f64().unwrap() - 0.4).abs() < 0.03);
     assert!((out["speed_exponent"].as_f64().unwrap() + 0.2).abs() < 0.03);

@@ -68,7 +68,7 @@ proptest! {
         let v_after: f64 = (0..7).map(|k| (jv.transpose() * imp.normal)[k] * dq_after[k]).sum();
         prop_assert!((v_after + e * imp.normal_velocity).abs() <= 1e-10 * (1.0 + imp.normal_velocity.abs()));
         // Eq. 10 inverted gives back the approach speed.
-        let speed = approach_speed_for_impulse(&terms, &normal, e, imp.magnitude).unwrap();
+        let speed = approach_speed_for_impulse(&terms, &normal, e, 0.0, imp.magnitude).unwrap();
         prop_assert!((speed + imp.normal_velocity).abs() <= 1e-12 * (1.0 + speed));
     }
 
@@ -98,8 +98,8 @@ fn a_point_mass_at_the_contact_adds_its_mass_to_the_operational_inertia() {
         assert!(err < 1e-9, "m = {m}: Ω⁻¹ shift off by {err}");
         // A heavier tool needs a faster approach for the same impulse.
         let n = Vector3::z();
-        let s0 = approach_speed_for_impulse(&t0, &n, 0.22, 0.2).unwrap();
-        let s1 = approach_speed_for_impulse(&t1, &n, 0.22, 0.2).unwrap();
+        let s0 = approach_speed_for_impulse(&t0, &n, 0.22, 0.0, 0.2).unwrap();
+        let s1 = approach_speed_for_impulse(&t1, &n, 0.22, 0.0, 0.2).unwrap();
         assert!(s1 < s0);
     }
 }
@@ -150,7 +150,7 @@ fn bad_inputs_are_errors() {
         ));
     }
     for p in [-1.0, f64::NAN] {
-        assert!(approach_speed_for_impulse(&terms, &n, 0.2, p).is_err());
+        assert!(approach_speed_for_impulse(&terms, &n, 0.2, 0.0, p).is_err());
     }
     let imp = impulse(&terms, &n, 0.2).unwrap();
     assert!(velocity_jump_into(&ws, &imp, &mut [0.0; 6]).is_err());

@@ -192,7 +192,8 @@ fn impact_physics_does_not_allocate() {
     use preimpact::algorithm::{frame_jacobian_derivative, mass_matrix_derivative};
     use preimpact::impact::{
         approach_speed_for_impulse, compute_contact_terms, impact_measure, impact_measure_at,
-        impact_measure_qp_terms, impulse, velocity_jump_into, ContactWorkspace, MeasureWorkspace,
+        impact_measure_qp_terms, impulse, impulse_with_friction, velocity_jump_into,
+        ContactWorkspace, MeasureWorkspace,
     };
     let model = sample_models::panda();
     let mut data = Data::new(&model);
@@ -226,13 +227,17 @@ fn impact_physics_does_not_allocate() {
             allocations(|| imp = impulse(&terms, &n, 0.22).expect("impulse")),
         ),
         (
+            "impulse_with_friction",
+            allocations(|| imp = impulse_with_friction(&terms, &n, 0.22, 0.5).expect("impulse")),
+        ),
+        (
             "velocity_jump_into",
             allocations(|| velocity_jump_into(&cws, &imp, &mut jump).expect("jump")),
         ),
         (
             "approach_speed_for_impulse",
             allocations(|| {
-                black_box(approach_speed_for_impulse(&terms, &n, 0.22, 0.2).expect("speed"))
+                black_box(approach_speed_for_impulse(&terms, &n, 0.22, 0.5, 0.2).expect("speed"))
             }),
         ),
         (

@@ -116,6 +116,8 @@ pub struct Parameters {
     #[serde(with = "any_f64")]
     reference_speed: f64,
     #[serde(with = "any_f64")]
+    friction: f64,
+    #[serde(with = "any_f64")]
     observer_gain: f64,
     #[serde(with = "any_f64")]
     contact_threshold: f64,
@@ -460,6 +462,7 @@ impl Model {
             SpeedExponent => Slot::Real(&mut p.speed_exponent),
             ReferenceMass => Slot::Real(&mut p.reference_mass),
             ReferenceSpeed => Slot::Real(&mut p.reference_speed),
+            Friction => Slot::Real(&mut p.friction),
             ObserverGain => Slot::Real(&mut p.observer_gain),
             ContactThreshold => Slot::Real(&mut p.contact_threshold),
             ContactDetection => Slot::Integer(&mut p.contact_detection),
@@ -1001,6 +1004,7 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
     s.material.speed_exponent = p.speed_exponent;
     s.material.reference_mass = p.reference_mass;
     s.material.reference_speed = p.reference_speed;
+    s.material.friction = p.friction;
     s.observer.gain = p.observer_gain;
     s.contact_offset = p.contact_offset;
     s.planner.pre_impact_height = p.pre_impact_height;

@@ -121,6 +121,7 @@ pub enum Vr {
     SpeedExponent,
     ReferenceMass,
     ReferenceSpeed,
+    Friction,
     ObserverGain,
     ContactThreshold,
     ContactDetection,
@@ -627,7 +628,7 @@ pub const VARIABLES: &[Variable] = &[
         "effective_mass",
         Vr::EffectiveMass,
         Some("kg"),
-        "Effective mass 1/(n'Omega n) (eq. 11) along the current impact's normal, at its approach's start",
+        "Normal effective mass of the current impact at its approach's start: 1/(n'Omega n) (eq. 11) without friction, up to n'Omega^-1 n when the impact sticks (parameter friction)",
     ),
     tau_ext("tau_ext[1]", Vr::TauExt1),
     tau_ext("tau_ext[2]", Vr::TauExt2),
@@ -736,6 +737,13 @@ pub const VARIABLES: &[Variable] = &[
         Kind::Real(Some(0.1)),
         M_S,
         "Reference approach speed of T(m, v)",
+    ),
+    parameter(
+        "friction",
+        Vr::Friction,
+        Kind::Real(Some(0.0)),
+        None,
+        "Coulomb friction coefficient of the tool on the surface (>= 0). 0 is the paper's frictionless impact (eq. 10, effective mass 1/(n'Omega n)); with friction the impact may stick and the normal effective mass (output effective_mass) grows up to n'Omega^-1 n",
     ),
     parameter(
         "observer.gain",
@@ -958,6 +966,7 @@ mod tests {
         assert_eq!(real(Vr::SpeedExponent), s.material.speed_exponent);
         assert_eq!(real(Vr::ReferenceMass), s.material.reference_mass);
         assert_eq!(real(Vr::ReferenceSpeed), s.material.reference_speed);
+        assert_eq!(real(Vr::Friction), s.material.friction);
         assert_eq!(real(Vr::ObserverGain), s.observer.gain);
         assert_eq!(real(Vr::PreImpactHeight), s.planner.pre_impact_height);
         assert_eq!(

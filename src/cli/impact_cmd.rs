@@ -5,8 +5,9 @@ use clap::Args;
 use nalgebra::Vector3;
 use preimpact::impact::{
     approach_speed_for_impulse, compute_contact_terms, extract_impacts, identify,
-    impact_measure_at, impulse, read_impact_file, velocity_jump_into, ContactWorkspace,
-    ExtractionSettings, ImpactFile, ImpactMaterial, MeasureWorkspace,
+    impact_measure_at, impulse_with_friction, normal_effective_mass, read_impact_file,
+    velocity_jump_into, ContactWorkspace, ExtractionSettings, ImpactFile, ImpactMaterial,
+    MeasureWorkspace,
 };
 use preimpact::sample_models;
 use serde_json::json;
@@ -29,6 +30,11 @@ pub struct ImpactArgs {
     /// Restitution coefficient e in [0, 1] (wood: 0.22, the paper's value).
     #[arg(long, allow_negative_numbers = true)]
     restitution: f64,
+    /// Coulomb friction coefficient μ ≥ 0 of the tool on the surface; 0 is the paper's
+    /// frictionless eq. 10. With μ > 0 the impact may stick and the normal effective mass grows
+    /// towards n̂ᵀΩ⁻¹n̂ (see `NormalMass`).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
+    friction: f64,
     /// Contact frame (its origin is the contact point).
     #[arg(long, default_value = sample_models::PANDA_TCP)]
     frame: String,
@@ -78,12 +84,14 @@ pub fn run_impact(a: ImpactArgs) -> Result<(), Box<dyn std::error::Error>> {
         speed_exponent: finite("speed-exponent", a.speed_exponent)?,
         reference_mass: finite("reference-mass", a.reference_mass)?,
         reference_speed: finite("reference-speed", a.reference_speed)?,
+        friction: finite("friction", a.friction)?,
     };
     material.validate()?;
     let mut ws = ContactWorkspace::new(&model);
     let terms = compute_contact_terms(&model, &mut data, &mut ws, &q, &dq, frame)?;
-    let imp = impulse(&terms, &normal, material.restitution)?;
-    let mass = 1.0 / imp.normal.dot(&(terms.omega * imp.normal));
+    let imp = impulse_with_friction(&terms, &normal, material.restitution, material.friction)?;
+    let nm = normal_effective_mass(&terms, &normal, material.friction)?;
+    let mass = nm.mass;
     let mut jump = vec![0.0; n];
     velocity_jump_into(&ws, &imp, &mut jump)?;
     let mut out = json!({
@@ -95,6 +103,9 @@ pub fn run_impact(a: ImpactArgs) -> Result<(), Box<dyn std::error::Error>> {
         "approaching": imp.approaching,
         "impulse": imp.magnitude,
         "effective_mass": mass,
+        "sticking": nm.sticking,
+        "friction_ratio": v3(&nm.friction_ratio),
+        "impulse_vector": v3(&(imp.direction * imp.magnitude)),
         "peak_force": material.force_for_impulse(imp.magnitude, mass),
         "dq_jump": jump,
     });
@@ -116,6 +127,7 @@ pub fn run_impact(a: ImpactArgs) -> Result<(), Box<dyn std::error::Error>> {
             &terms,
             &normal,
             material.restitution,
+            material.friction,
             p
         )?);
     }
@@ -178,6 +190,10 @@ pub struct IdentifyArgs {
     /// Raw logs: length of the velocity-fit windows before and after the contact [ms].
     #[arg(long, allow_negative_numbers = true, default_value_t = 1000.0 * ExtractionSettings::default().window)]
     window_ms: f64,
+    /// The tool–surface friction coefficient μ the log's `m_eff` column was computed with (the
+    /// controller's `friction`); passed through to `material` (friction is given, not identified).
+    #[arg(long, allow_negative_numbers = true, default_value_t = 0.0)]
+    friction: f64,
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
@@ -191,6 +207,7 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
         ("merge-gap-ms", a.merge_gap_ms),
         ("guard-ms", a.guard_ms),
         ("window-ms", a.window_ms),
+        ("friction", a.friction),
     ] {
         if !(v.is_finite() && v >= 0.0) {
             return Err(format!("--{flag} is {v}; a finite number ≥ 0 is required").into());
@@ -210,7 +227,8 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
     };
     let id = identify(&samples)?;
     let mut out = serde_json::to_value(&id)?;
-    out["material"] = serde_json::to_value(id.material().ok())?;
+    let friction = finite("friction", a.friction)?;
+    out["material"] = serde_json::to_value(id.material(friction).ok())?;
     if a.json {
         print_object(&out, true)?;
     } else {

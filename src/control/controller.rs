@@ -9,8 +9,8 @@ use super::{
 use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
 use crate::hqp::{DenseHqp, HqpProblem, LevelStatus};
 use crate::impact::{
-    approach_speed_for_impulse, compute_contact_terms, impact_measure, ContactWorkspace,
-    MeasureStatus, MeasureWorkspace,
+    approach_speed_for_impulse, compute_contact_terms, impact_measure, normal_effective_mass,
+    ContactWorkspace, MeasureStatus, MeasureWorkspace,
 };
 use crate::plan::{ImpactRequest, Phase, Planner, ToolState};
 use crate::tasks::{
@@ -83,8 +83,9 @@ pub struct ControllerState {
     pub predicted_impulse: f64,
     /// How often q* was reset to the measured q (tracking error above the limit).
     pub resyncs: u64,
-    /// Effective mass `1/(n̂ᵀ Ω n̂)` (eq. 11) along the current impact's normal, at q* when its
-    /// approach started [kg]; 0 before the first approach.
+    /// Normal effective mass of the current impact (`1/(n̂ᵀ Ω n̂)`, eq. 11, without friction; see
+    /// [`crate::impact::NormalMass`]), at q* when its approach started [kg]; 0 before the first
+    /// approach.
     pub effective_mass: f64,
     /// The external-torque observer.
     pub observer: ObserverState,
@@ -117,7 +118,8 @@ pub struct Diagnostics {
     pub approach_speed: f64,
     /// Impulse eq. 10 predicts for it [N·s].
     pub predicted_impulse: f64,
-    /// Effective mass along its normal, `1/(n̂ᵀ Ω n̂)` (eq. 11) [kg].
+    /// Normal effective mass (`1/(n̂ᵀ Ω n̂)`, eq. 11, without friction;
+    /// [`crate::impact::NormalMass`]) [kg].
     pub effective_mass: f64,
     /// Reference tool linear velocity of the planner, world frame [m/s].
     pub reference_velocity: [f64; 3],
@@ -615,11 +617,19 @@ impl Controller {
             let Ok(terms) = compute_contact_terms(model, data, contact, q_star, zeros, tool) else {
                 return f64::NAN;
             };
-            let mass = 1.0 / r.normal.dot(&(terms.omega * r.normal));
-            let p = material.impulse_for_force(r.force, mass);
-            let v = approach_speed_for_impulse(&terms, &r.normal, material.restitution, p)
-                .unwrap_or(f64::NAN);
-            predicted = Some((terms, r.normal));
+            let Ok(nm) = normal_effective_mass(&terms, &r.normal, material.friction) else {
+                return f64::NAN;
+            };
+            let p = material.impulse_for_force(r.force, nm.mass);
+            let v = approach_speed_for_impulse(
+                &terms,
+                &r.normal,
+                material.restitution,
+                material.friction,
+                p,
+            )
+            .unwrap_or(f64::NAN);
+            predicted = Some(nm.mass);
             v
         };
         let tool_state = ToolState {
@@ -628,10 +638,9 @@ impl Controller {
             force: contact_force,
         };
         let reference = planner.update(t, &tool_state, &mut speed);
-        if let Some((terms, normal)) = predicted {
-            let nwn = normal.dot(&(terms.omega * normal));
-            st.predicted_impulse = (1.0 + material.restitution) * reference.approach_speed / nwn;
-            st.effective_mass = 1.0 / nwn;
+        if let Some(mass) = predicted {
+            st.predicted_impulse = (1.0 + material.restitution) * reference.approach_speed * mass;
+            st.effective_mass = mass;
         }
 
         // Level 1: CLIK (eq. 4) with J(q*), e = x_d − x at q* or at the measured q.

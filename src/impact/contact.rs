@@ -71,10 +71,13 @@ pub fn compute_contact_terms(
     Ok(ContactTerms { omega, velocity })
 }
 
-/// The impulse of a frictionless impact along a surface normal (eq. 10).
+/// The impulse of an impact along a surface normal: eq. 10 (frictionless), or with Coulomb friction
+/// ([`impulse_with_friction`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Impulse {
-    /// `‖F̂‖ = −(1 + e) vᵀn̂ / (n̂ᵀ Ω n̂)` [N·s]; 0 when the point does not approach the surface.
+    /// Normal component `‖F̂‖ = −(1 + e) vᵀn̂ · m_n` [N·s], with `m_n` the normal effective mass
+    /// ([`NormalMass`]; `1/(n̂ᵀ Ω n̂)` without friction, eq. 10); 0 when the point does not approach
+    /// the surface.
     pub magnitude: f64,
     /// Normal velocity `vᵀn̂` before the impact [m/s] (negative when approaching).
     pub normal_velocity: f64,
@@ -82,6 +85,92 @@ pub struct Impulse {
     pub approaching: bool,
     /// The unit normal used.
     pub normal: Vector3<f64>,
+    /// The impulse per unit normal impulse, `n̂ + f` with `f ⟂ n̂` the friction part: the impulse
+    /// on the robot is `‖F̂‖ (n̂ + f)`. Equal to `normal` without friction.
+    pub direction: Vector3<f64>,
+}
+
+/// The normal effective mass of an impact with Coulomb friction μ, for a contact point that
+/// approaches along n̂ (the planner's approach; a tangential velocity before the impact is not
+/// modelled).
+///
+/// The impulse on the robot is `F̂ = p (n̂ + f)`, p its normal part and f ⟂ n̂ the friction part
+/// per unit p; it changes the contact point's velocity by `Δv = Ω F̂` (eq. 8 through eq. 11), and
+/// the normal part of Δv is `(1 + e)|vᵀn̂|` (eq. 6), so `p = (1 + e)|vᵀn̂| · m_n` with
+/// `m_n = 1/(n̂ᵀ Ω (n̂ + f))`:
+/// - **frictionless** (μ = 0, the paper's eq. 10): f = 0, `m_n = 1/(n̂ᵀΩn̂)`;
+/// - **sticking**: the impulse also stops the tangential motion it would cause, `Δv ∥ n̂`, so
+///   `F̂ ∝ Ω⁻¹n̂`: `f = f_s = (Ω⁻¹n̂)_t / (n̂ᵀΩ⁻¹n̂)` and `m_n = n̂ᵀΩ⁻¹n̂` (≥ `1/(n̂ᵀΩn̂)` by
+///   Cauchy–Schwarz). Coulomb's law allows it when `‖f_s‖ ≤ μ`;
+/// - **sliding** (`‖f_s‖ > μ`): the friction impulse is on the cone's boundary, taken in the
+///   sticking direction, `f = μ f_s/‖f_s‖` (exact in the plane of n̂ and f_s; in 3-D the slip
+///   direction can turn during the impact, which this does not follow). `n̂ᵀΩ(n̂ + f)` is linear in
+///   μ, positive at μ = 0 and at μ = ‖f_s‖, so m_n is finite and lies between the two others.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NormalMass {
+    /// `m_n` [kg].
+    pub mass: f64,
+    /// The friction impulse per unit normal impulse, f (⟂ n̂) [-].
+    pub friction_ratio: Vector3<f64>,
+    /// Whether the impact sticks (`‖f_s‖ ≤ μ`); false for μ = 0 unless f_s = 0.
+    pub sticking: bool,
+}
+
+/// [`NormalMass`] at Ω for the unit normal `n` and friction coefficient `friction` (μ ≥ 0).
+fn normal_mass_unit(omega: &Matrix3<f64>, n: &Vector3<f64>, friction: f64) -> Option<NormalMass> {
+    let nwn = n.dot(&(omega * n));
+    if friction == 0.0 {
+        return Some(NormalMass {
+            mass: 1.0 / nwn,
+            friction_ratio: Vector3::zeros(),
+            sticking: false,
+        });
+    }
+    let lambda_n = omega.cholesky()?.solve(n); // Ω⁻¹n̂
+    let m_stick = n.dot(&lambda_n);
+    let f_stick = lambda_n / m_stick - n; // (Ω⁻¹n̂)/(n̂ᵀΩ⁻¹n̂) − n̂: its tangential part
+    let slip = f_stick.norm();
+    if slip <= friction {
+        return Some(NormalMass {
+            mass: m_stick,
+            friction_ratio: f_stick,
+            sticking: true,
+        });
+    }
+    let f = f_stick * (friction / slip);
+    Some(NormalMass {
+        mass: 1.0 / n.dot(&(omega * (n + f))),
+        friction_ratio: f,
+        sticking: false,
+    })
+}
+
+/// The normal effective mass of an impact along `normal` (any length; it is normalised) with
+/// Coulomb friction `friction` (μ ≥ 0): see [`NormalMass`]. μ = 0 gives eq. 10's `1/(n̂ᵀΩn̂)`.
+pub fn normal_effective_mass(
+    terms: &ContactTerms,
+    normal: &Vector3<f64>,
+    friction: f64,
+) -> Result<NormalMass, Error> {
+    check_friction(friction)?;
+    let n = unit_normal(normal)?;
+    normal_mass_unit(&terms.omega, &n, friction).ok_or(Error::OutOfRange {
+        what: "Ω at the contact point",
+        value: terms.omega.determinant(),
+        expected: "positive definite (a contact point the arm can move in every direction)",
+    })
+}
+
+fn check_friction(mu: f64) -> Result<(), Error> {
+    if mu.is_finite() && mu >= 0.0 {
+        Ok(())
+    } else {
+        Err(Error::OutOfRange {
+            what: "friction coefficient",
+            value: mu,
+            expected: "finite and ≥ 0",
+        })
+    }
 }
 
 /// Unit normal from a user-given direction, or an error saying what is wrong with it.
@@ -119,13 +208,24 @@ pub fn impulse(
     normal: &Vector3<f64>,
     restitution: f64,
 ) -> Result<Impulse, Error> {
+    impulse_with_friction(terms, normal, restitution, 0.0)
+}
+
+/// Eq. 10 with Coulomb friction μ = `friction`: the normal impulse `−(1 + e) vᵀn̂ · m_n` and its
+/// direction `n̂ + f` ([`NormalMass`]). μ = 0 is [`impulse`].
+pub fn impulse_with_friction(
+    terms: &ContactTerms,
+    normal: &Vector3<f64>,
+    restitution: f64,
+    friction: f64,
+) -> Result<Impulse, Error> {
     check_restitution(restitution)?;
+    let nm = normal_effective_mass(terms, normal, friction)?;
     let n = unit_normal(normal)?;
     let vn = terms.velocity.dot(&n);
-    let nωn = n.dot(&(terms.omega * n));
     let approaching = vn < 0.0;
     let magnitude = if approaching {
-        -(1.0 + restitution) * vn / nωn
+        -(1.0 + restitution) * vn * nm.mass
     } else {
         0.0
     };
@@ -134,15 +234,18 @@ pub fn impulse(
         normal_velocity: vn,
         approaching,
         normal: n,
+        direction: n + nm.friction_ratio,
     })
 }
 
-/// Eq. 10 inverted: the approach speed `−vᵀn̂ ≥ 0` along the normal that yields impulse
-/// `impulse` [N·s] with restitution `e`: `(n̂ᵀ Ω n̂) ‖F̂‖ / (1 + e)`.
+/// Eq. 10 inverted: the approach speed `−vᵀn̂ ≥ 0` along the normal that yields the normal
+/// impulse `impulse` [N·s] with restitution `e` and friction μ = `friction`:
+/// `‖F̂‖ / ((1 + e) m_n)` ([`NormalMass`]; `(n̂ᵀ Ω n̂) ‖F̂‖ / (1 + e)` for μ = 0).
 pub fn approach_speed_for_impulse(
     terms: &ContactTerms,
     normal: &Vector3<f64>,
     restitution: f64,
+    friction: f64,
     impulse: f64,
 ) -> Result<f64, Error> {
     check_restitution(restitution)?;
@@ -153,11 +256,11 @@ pub fn approach_speed_for_impulse(
             expected: "finite and ≥ 0 N·s",
         });
     }
-    let n = unit_normal(normal)?;
-    Ok(n.dot(&(terms.omega * n)) * impulse / (1.0 + restitution))
+    let nm = normal_effective_mass(terms, normal, friction)?;
+    Ok(impulse / ((1.0 + restitution) * nm.mass))
 }
 
-/// Eq. 8: the joint-velocity jump `Δq̇ = M⁻¹ J_vᵀ F̂` of an impulse `F̂ = ‖F̂‖ n̂`, from the
+/// Eq. 8: the joint-velocity jump `Δq̇ = M⁻¹ J_vᵀ F̂` of an impulse `F̂ = ‖F̂‖ (n̂ + f)`, from the
 /// buffers of the last [`compute_contact_terms`]. Allocation-free.
 pub fn velocity_jump_into(
     ws: &ContactWorkspace,
@@ -165,7 +268,7 @@ pub fn velocity_jump_into(
     dq_jump: &mut [f64],
 ) -> Result<(), Error> {
     check::size("dq_jump", dq_jump.len(), ws.minv_jvt.nrows())?;
-    let f = impulse.normal * impulse.magnitude;
+    let f = impulse.direction * impulse.magnitude;
     for (k, out) in dq_jump.iter_mut().enumerate() {
         *out = ws.minv_jvt[(k, 0)] * f.x + ws.minv_jvt[(k, 1)] * f.y + ws.minv_jvt[(k, 2)] * f.z;
     }

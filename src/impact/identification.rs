@@ -169,9 +169,11 @@ pub struct Identification {
 }
 
 impl Identification {
-    /// The material this identification implies, for the controller's force⇄impulse map;
+    /// The material this identification implies, for the controller's force⇄impulse map, with
+    /// the tool–surface friction coefficient `friction` (given, not identified: the one the
+    /// samples' effective masses were computed with, [`crate::impact::normal_effective_mass`]);
     /// errors if it is outside [`ImpactMaterial::validate`]'s domain (e.g. `e > 1`).
-    pub fn material(&self) -> Result<ImpactMaterial, Error> {
+    pub fn material(&self, friction: f64) -> Result<ImpactMaterial, Error> {
         let m = ImpactMaterial {
             restitution: self.restitution,
             effective_duration: self.effective_duration,
@@ -179,6 +181,7 @@ impl Identification {
             speed_exponent: self.speed_exponent,
             reference_mass: self.reference_mass,
             reference_speed: self.reference_speed,
+            friction,
         };
         m.validate()?;
         Ok(m)

@@ -7,7 +7,9 @@ use serde::{Deserialize, Serialize};
 ///
 /// The map is the contact's effective duration `T = ∫F dt / F_peak`, so a desired peak force `F`
 /// asks for the impulse `‖F̂‖ = F · T`. How T depends on the impact follows from the contact law,
-/// for a point of effective mass `m = 1/(n̂ᵀ Ω n̂)` (eq. 11) hitting at speed v:
+/// for a point of normal effective mass m hitting at speed v (`m = 1/(n̂ᵀ Ω n̂)`, eq. 11, for a
+/// frictionless impact; up to `n̂ᵀ Ω⁻¹ n̂` when friction makes it stick,
+/// [`crate::impact::NormalMass`]):
 /// - a linear spring-damper of stiffness k [N/m] (a tool on wood, to first order): the contact is
 ///   a damped half-oscillation of `m` on k, `F_peak ∝ v √(k m)` and `‖F̂‖ = (1 + e) m v`, so
 ///   `T ∝ √(m/k)`: **exponent ½ in m, 0 in v**;
@@ -43,6 +45,12 @@ pub struct ImpactMaterial {
     /// v_ref [m/s], > 0. Default 0.1.
     #[serde(default = "tenth")]
     pub reference_speed: f64,
+    /// Coulomb friction coefficient μ ≥ 0 between the tool and the surface. 0 (the default) is the
+    /// paper's frictionless impact (eq. 10, effective mass `1/(n̂ᵀΩn̂)`); with μ > 0 the impact may
+    /// stick, and the normal effective mass grows up to `n̂ᵀΩ⁻¹n̂`
+    /// ([`crate::impact::normal_effective_mass`]).
+    #[serde(default)]
+    pub friction: f64,
 }
 
 fn one() -> f64 {
@@ -65,6 +73,7 @@ impl ImpactMaterial {
             speed_exponent: 0.0,
             reference_mass: 1.0,
             reference_speed: 0.1,
+            friction: 0.0,
         }
     }
 
@@ -95,6 +104,13 @@ impl ImpactMaterial {
                     expected: "finite and > 0",
                 });
             }
+        }
+        if !(self.friction.is_finite() && self.friction >= 0.0) {
+            return Err(Error::OutOfRange {
+                what: "friction coefficient",
+                value: self.friction,
+                expected: "finite and ≥ 0",
+            });
         }
         if !(self.mass_exponent.is_finite() && self.mass_exponent.abs() <= 2.0) {
             return Err(Error::OutOfRange {

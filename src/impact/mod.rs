@@ -8,8 +8,8 @@ mod material;
 mod measure;
 
 pub use contact::{
-    approach_speed_for_impulse, compute_contact_terms, impulse, velocity_jump_into, ContactTerms,
-    ContactWorkspace, Impulse,
+    approach_speed_for_impulse, compute_contact_terms, impulse, impulse_with_friction,
+    normal_effective_mass, velocity_jump_into, ContactTerms, ContactWorkspace, Impulse, NormalMass,
 };
 pub use identification::{
     extract_impacts, identify, read_impact_file, ExtractionSettings, Identification,

@@ -1,8 +1,10 @@
 """`preimpact impact` and `preimpact measure` against Pinocchio.
 
 The impulse of eq. 10 and the velocity jump of eq. 8 against `pin.impulseDynamics` with the
-normal-contact constraint Jacobian n̂ᵀJ_v; Walker's measure (eq. 12) against numpy on Pinocchio's
-M and J, and its gradient against central differences of that numpy value.
+normal-contact constraint Jacobian n̂ᵀJ_v; a sticking impact (`--friction` large) against
+`pin.impulseDynamics` with the point's full 3-D constraint J_v (all three velocity components
+reversed by e, which for an approach along n̂ is the sticking impact); Walker's measure (eq. 12)
+against numpy on Pinocchio's M and J, and its gradient against central differences of that numpy value.
 """
 
 from __future__ import annotations
@@ -82,6 +84,33 @@ def test_impulse_and_jump_match_impulse_dynamics(k: int) -> None:
     close("restitution", jn @ v_after, -e * (jn @ dq))
 
 
+@pytest.mark.parametrize("k", range(0, N_STATES, 4))
+def test_a_sticking_impact_matches_the_3d_impulse_dynamics(k: int) -> None:
+    q, _, normal, e, mass = states()[k]
+    model, fid = pin_model(mass)
+    data = model.createData()
+    pin.computeJointJacobians(model, data, q)
+    pin.updateFramePlacements(model, data)
+    jv = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+    dq = np.linalg.pinv(jv) @ (-0.02 * normal)  # the contact point approaches along −n̂
+    v_after = pin.impulseDynamics(model, data, q, dq, jv, e)
+    ref = np.array(data.impulse_c[:3])
+    args = ["impact", "--q", csv(q), "--dq", csv(dq), "--normal", csv(normal), "--restitution", repr(e)]
+    ours = cli_json(*args, "--friction", "1e6", "--frame", TCP, *payload_args(mass))
+    assert ours["sticking"] is True
+    close("impulse vector", ours["impulse_vector"], ref)
+    close("normal impulse", ours["impulse"], np.array(ref @ normal))
+    close("dq_jump", ours["dq_jump"], v_after - dq)
+    omega = np.array(ours["omega"])
+    close("sticking mass", ours["effective_mass"], np.array(normal @ np.linalg.solve(omega, normal)))
+    # With μ below what sticking needs, the impact slides: a smaller normal mass, on the cone.
+    need = float(np.linalg.norm(ours["friction_ratio"]))
+    slid = cli_json(*args, "--friction", repr(0.5 * need), "--frame", TCP, *payload_args(mass))
+    assert slid["sticking"] is False
+    assert 1 / (normal @ omega @ normal) <= slid["effective_mass"] <= ours["effective_mass"]
+    assert float(np.linalg.norm(slid["friction_ratio"])) == pytest.approx(0.5 * need, rel=1e-9)
+
+
 @pytest.mark.parametrize("k", range(0, N_STATES, 5))
 def test_approach_speed_inverts_eq_10(k: int) -> None:
     q, dq, normal, e, mass = states()[k]
@@ -104,6 +133,10 @@ def test_approach_speed_inverts_eq_10(k: int) -> None:
     n = np.asarray(normal)
     # An approach at that speed along −n̂ gives back the desired impulse through eq. 10.
     close("eq10", (1 + e) * ours["approach_speed"] / (n @ omega @ n), np.array(desired))
+    # With friction, the same through the normal mass the CLI reports.
+    args = ["impact", "--q", csv(q), "--dq", csv(dq), "--normal", csv(normal), "--restitution", repr(e)]
+    rough = cli_json(*args, "--friction", "0.3", "--desired-impulse", repr(desired), *payload_args(mass))
+    close("eq10 μ", (1 + e) * rough["approach_speed"] * rough["effective_mass"], np.array(desired))
 
 
 def w_numpy(model: pin.Model, fid: int, q: Array) -> float:

@@ -8,7 +8,8 @@
    (`CALIBRATION_TARGETS`, the second with pre-configuration on, so the impacts span the effective mass):
    impacts requested at three forces, hence three approach speeds, through the FMU with the default map;
    the node logs every physics substep near a contact (t, tool v_z, normal force, the contacts' joint torques);
-   the log plus the controller's effective mass m_eff = 1/(n̂ᵀΩn̂) (eq. 11, the FMU's `effective_mass`) goes
+   the log plus the controller's normal effective mass m_eff (the FMU's `effective_mass`: n̂ᵀΩ⁻¹n̂ for these
+   impacts, which stick on the table's friction; 1/(n̂ᵀΩn̂), eq. 11, without friction) goes
    to `preimpact identify`, which fits e and the map T(m, v) = T₀ (m/m_ref)^a (v/v_ref)^b
    (src/impact/material.rs derives it);
 2. **the experiment**: phase "without" (β = 0, α = 1), then pre-configuration switched on at t_m (β = 0.7
@@ -48,6 +49,7 @@ from .mujoco_node import (
     CONTACT_ZETA,
     DEFAULT_URDF,
     ROTOR_OVERHANG,
+    TABLE_FRICTION,
     TABLE_TOP,
     calibration_drop,
 )
@@ -141,7 +143,9 @@ def impact(t: float, position: Sequence[float], force: float, repetitions: int) 
 
 @dataclass(frozen=True)
 class Material:
-    """The FMU's restitution and force⇄impulse map parameters (src/impact/material.rs)."""
+    """The FMU's restitution, force⇄impulse map and friction parameters (src/impact/material.rs); the map's
+    defaults until calibrated, the friction the scene's (given, not identified: it decides whether the impacts
+    stick, hence which effective mass the map and eq. 10 use)."""
 
     restitution: float = 0.22
     effective_duration: float = 0.01
@@ -149,6 +153,7 @@ class Material:
     speed_exponent: float = 0.0
     reference_mass: float = 1.0
     reference_speed: float = 0.1
+    friction: float = TABLE_FRICTION
 
     def parameters(self) -> dict[str, float]:
         return {
@@ -158,6 +163,7 @@ class Material:
             "speed_exponent": self.speed_exponent,
             "reference_mass": self.reference_mass,
             "reference_speed": self.reference_speed,
+            "friction": self.friction,
         }
 
 
@@ -381,8 +387,9 @@ def preimpact_bin() -> Path:
     raise ExperimentError("no preimpact binary: build it with `cargo build --release -p preimpact`")
 
 
-def identify(log: Path) -> dict[str, Any]:
+def identify(log: Path, friction: float) -> dict[str, Any]:
     cmd = [str(preimpact_bin()), "identify", str(log), "--json", "--force-threshold", str(CONTACT_THRESHOLD_N)]
+    cmd += ["--friction", repr(friction)]
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     if done.returncode != 0:
         raise ExperimentError(f"{' '.join(cmd)} failed: {done.stderr.strip()}")
@@ -398,15 +405,20 @@ def material_of(identified: dict[str, Any]) -> Material:
         speed_exponent=float(identified["speed_exponent"]),
         reference_mass=float(identified["reference_mass"]),
         reference_speed=float(identified["reference_speed"]),
+        friction=float(identified["material"]["friction"]),
     )
 
 
-def calibrate(out: Path, exp: Experiment, plant: Plant, gains: str, short: bool) -> dict[str, Any]:
-    """Calibration impacts in the same scene → the identified e and map."""
+def calibrate(
+    out: Path, exp: Experiment, plant: Plant, gains: str, short: bool, friction: float = TABLE_FRICTION
+) -> dict[str, Any]:
+    """Calibration impacts in the same scene → the identified e and map, for a controller that assumes
+    `friction` (its m_eff, logged with the impacts, depends on it)."""
     out.mkdir(parents=True, exist_ok=True)
-    run = run_file(out / "run.json", exp.payload_kg, plant, Material(), gains, calibration_schedule(short))
+    material = Material(friction=friction)
+    run = run_file(out / "run.json", exp.payload_kg, plant, material, gains, calibration_schedule(short))
     loop = closed_loop(out, run, plant)
-    identified = identify(identify_log(loop, out / "identify.csv"))
+    identified = identify(identify_log(loop, out / "identify.csv"), friction)
     identified["loop_wall_s"] = loop.wall_s
     (out / "identified.json").write_text(json.dumps(identified, indent=2) + "\n")
     return identified
@@ -829,6 +841,7 @@ class Variant:
     plant: Plant
     what: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    friction: float = TABLE_FRICTION  # what the controller assumes; another value gets its own calibration
 
 
 def sensitivity(a: argparse.Namespace) -> int:
@@ -851,10 +864,20 @@ def sensitivity(a: argparse.Namespace) -> int:
             "nominal; level 2 minimises the joint torque per newton along n̂ (beyond the paper)",
             {"preconfiguration.measure": 1},
         ),
+        Variant(
+            "frictionless model",
+            nominal,
+            "nominal; the controller assumes μ = 0 (the paper's eq. 10, m = 1/(n̂ᵀΩn̂)), calibrated so",
+            friction=0.0,
+        ),
     ]
     print("[sensitivity] calibration in the nominal scene ...", flush=True)
     identified = calibrate(out / "calibration", exp, nominal, a.gains, short=False)
     material = material_of(identified)
+    materials = {TABLE_FRICTION: material}
+    for mu in sorted({v.friction for v in variants} - {TABLE_FRICTION}):
+        print(f"[sensitivity] calibration in the nominal scene for a controller that assumes μ = {mu} ...", flush=True)
+        materials[mu] = material_of(calibrate(out / f"calibration_mu{mu:g}", exp, nominal, a.gains, False, mu))
     # Per phase a 20 N and a 30 N impact, each request after the previous one's retreat (a 3 s move, a ≤ 2 s
     # approach, the 1 s retreat); t_m between the phases.
     schedule = Schedule(
@@ -873,7 +896,7 @@ def sensitivity(a: argparse.Namespace) -> int:
     for v in variants:
         print(f"[sensitivity] {v.name} ({v.what}) ...", flush=True)
         d = out / v.name.replace(" ", "_").replace("%", "pct").replace("−", "minus").replace("+", "plus")
-        run = run_file(d / "run.json", exp.payload_kg, v.plant, material, a.gains, schedule, v.extra)
+        run = run_file(d / "run.json", exp.payload_kg, v.plant, materials[v.friction], a.gains, schedule, v.extra)
         phases = analyse(closed_loop(d, run, v.plant), schedule, limits)
         rows.append((v, phases))
     lines = [
@@ -881,8 +904,10 @@ def sensitivity(a: argparse.Namespace) -> int:
         "",
         f"The controller keeps the nominal calibration (e = {material.restitution:.4f}, T0 = "
         f"{1e3 * material.effective_duration:.3f} ms, mass exponent {material.mass_exponent:.3f}, speed exponent "
-        f"{material.speed_exponent:.3f}) and payload {exp.payload_kg} kg; the simulator changes. Per phase one 20 N "
-        "and one 30 N impact.",
+        f"{material.speed_exponent:.3f}, friction μ = {material.friction:g} as the scene's) and payload "
+        f"{exp.payload_kg} kg; the simulator changes. Per phase one 20 N and one 30 N impact. The last row keeps the "
+        "scene and changes the controller instead: it assumes a frictionless impact (the paper's eq. 10), "
+        "calibrated so; m_eff is then 1/(n̂ᵀΩn̂), elsewhere the sticking impact's n̂ᵀΩ⁻¹n̂.",
         "",
         "| variant | simulator | phase | peak / desired [N] | force error [%] | peak abs τ2 | peak abs τ3 "
         "| own abs τ2 per newton [N·m/N] | m_eff [kg] | w at contact |",

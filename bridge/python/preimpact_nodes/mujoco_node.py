@@ -52,6 +52,10 @@ DEFAULT_PAYLOAD_MASS: Final = 0.75  # kg
 CONTACT_ZETA: Final = 0.67  # damping ratio for e ≈ 0.22 with a contact that cannot pull
 CONTACT_OMEGA: Final = 400.0  # rad/s: a 5.4 ms contact (4.3 ms at 500), resolved by a 0.1 ms step
 CONTACT_SOLIMP: Final = (0.99, 0.99, 0.001, 0.5, 2.0)
+# Coulomb friction of the rotor on the table (MuJoCo's default sliding friction, stated): with it the impacts
+# stick, so the impulse's normal effective mass is n̂ᵀΩ⁻¹n̂, not eq. 10's 1/(n̂ᵀΩn̂) (src/impact/contact.rs,
+# NormalMass); at the experiments' postures sticking needs μ ≥ 0.19–0.26, steel on wood is ~0.3–0.5.
+TABLE_FRICTION: Final = 1.0
 SCENE_KEYS: Final = frozenset({"payload_mass", "contact_omega", "contact_zeta"})
 
 
@@ -72,6 +76,7 @@ def add_table(spec: mujoco.MjSpec, solref: tuple[float, float] | None = None) ->
         priority=1,  # its solref/solimp win over the robot geoms' defaults
         solref=list(solref if solref is not None else contact_solref()),
         solimp=list(CONTACT_SOLIMP),
+        friction=[TABLE_FRICTION, 0.005, 0.0001],  # sliding, torsional, rolling (MuJoCo's defaults for the last two)
     )
 
 

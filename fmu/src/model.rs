@@ -122,6 +122,7 @@ pub struct Parameters {
     #[serde(with = "any_f64")]
     contact_threshold: f64,
     contact_detection: i32,
+    damping_discretization: i32,
     #[serde(with = "any_f64")]
     contact_offset: [f64; 3],
     #[serde(with = "any_f64")]
@@ -466,6 +467,7 @@ impl Model {
             ObserverGain => Slot::Real(&mut p.observer_gain),
             ContactThreshold => Slot::Real(&mut p.contact_threshold),
             ContactDetection => Slot::Integer(&mut p.contact_detection),
+            DampingDiscretization => Slot::Integer(&mut p.damping_discretization),
             ContactOffset1 | ContactOffset2 | ContactOffset3 => {
                 Slot::Real(&mut p.contact_offset[vr.offset(ContactOffset1)])
             }
@@ -1016,6 +1018,15 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
         d => {
             return Err(ModelError::Invalid(format!(
                 "contact.detection: expected 0 (force), 1 (band) or 2 (either), received {d}"
+            )))
+        }
+    };
+    s.damping_discretization = match p.damping_discretization {
+        0 => preimpact::control::DampingDiscretization::Explicit,
+        1 => preimpact::control::DampingDiscretization::Implicit,
+        d => {
+            return Err(ModelError::Invalid(format!(
+                "gains.damping_discretization: expected 0 (explicit) or 1 (implicit), received {d}"
             )))
         }
     };

@@ -111,6 +111,7 @@ pub enum Vr {
     Damping5,
     Damping6,
     Damping7,
+    DampingDiscretization,
     Alpha,
     Beta,
     RampTime,
@@ -669,6 +670,13 @@ pub const VARIABLES: &[Variable] = &[
     damping("gains.damping[6]", Vr::Damping6, PRECISE_DAMPING[5]),
     damping("gains.damping[7]", Vr::Damping7, PRECISE_DAMPING[6]),
     parameter(
+        "gains.damping_discretization",
+        Vr::DampingDiscretization,
+        Kind::Integer(Some(0)),
+        None,
+        "How eq. 5's damping is sampled: 0 explicit (the measured dq, held over the period; stable while eig(M^-1 Kd) control_period < 2), 1 implicit (the dq the period ends with: (M + dt Kd) dq+ = M dq + dt (Kp (q* - q) + Kd dq*), stable for every period)",
+    ),
+    parameter(
         "alpha",
         Vr::Alpha,
         Kind::Real(Some(1.0)),
@@ -978,6 +986,14 @@ mod tests {
             preimpact::plan::ContactDetection::Force
         );
         assert_eq!(Vr::ContactDetection.variable().kind, Kind::Integer(Some(0)));
+        assert_eq!(
+            s.damping_discretization,
+            preimpact::control::DampingDiscretization::Explicit
+        );
+        assert_eq!(
+            Vr::DampingDiscretization.variable().kind,
+            Kind::Integer(Some(0))
+        );
         assert_eq!(s.payload, None);
         match Vr::ToolFrame.variable().kind {
             Kind::String(Some(frame)) => assert_eq!(frame, s.tool_frame),

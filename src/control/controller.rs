@@ -3,8 +3,9 @@
 //! joint impedance law (eq. 5).
 
 use super::{
-    contact_force_estimate, ClikErrorFrom, ImpedanceGains, MomentumObserver, ObserverState,
-    PreconfigurationMeasure, Scenario, TorqueLimiter,
+    contact_force_estimate, ClikErrorFrom, DampingDiscretization, ImpedanceGains,
+    ImplicitDampingWorkspace, MomentumObserver, ObserverState, PreconfigurationMeasure, Scenario,
+    TorqueLimiter,
 };
 use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
 use crate::hqp::{DenseHqp, HqpProblem, LevelStatus};
@@ -19,7 +20,7 @@ use crate::tasks::{
     ImpactLoadWorkspace,
 };
 use crate::{check, sample_models, Data, Error, Model, Payload};
-use nalgebra::{Matrix3, Matrix6xX, Vector3, Vector6};
+use nalgebra::{DMatrix, Matrix3, Matrix6xX, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// The runtime inputs besides the robot state: where and how hard to hit, and whether to
@@ -154,6 +155,9 @@ pub struct Controller {
     data: Data,
     tool: usize,
     gains: ImpedanceGains,
+    implicit: ImplicitDampingWorkspace,
+    /// M(q) at the measured q, kept for implicit damping (the model data moves on to q*).
+    mass_q: DMatrix<f64>,
     limiter: TorqueLimiter,
     problem: HqpProblem,
     hqp: DenseHqp,
@@ -280,6 +284,8 @@ impl Controller {
             data,
             tool,
             gains,
+            implicit: ImplicitDampingWorkspace::new(n),
+            mass_q: DMatrix::zeros(n, n),
             limiter,
             problem,
             hqp,
@@ -501,6 +507,9 @@ impl Controller {
         // Measured state: g(q) for eq. 5, the tool's pose and velocity for contact detection.
         compute_mass_and_gravity(&self.model, &mut self.data, q)?;
         self.g.copy_from_slice(self.data.gravity_torque.as_slice());
+        if sc.damping_discretization == DampingDiscretization::Implicit {
+            self.mass_q.copy_from(&self.data.mass_matrix);
+        }
         frame_jacobian(&self.model, &self.data, self.tool, &mut self.jac)?;
         let tool_pose = frame_placement(&self.model, &self.data, self.tool);
         let mut tool_twist = Vector6::zeros();
@@ -758,8 +767,21 @@ impl Controller {
 
         // Low level, eq. 5, then the torque limits.
         let out = &mut self.out;
-        self.gains
-            .torque_into(&st.q_star, &st.dq_star, q, dq, &self.g, &mut out.tau);
+        match sc.damping_discretization {
+            DampingDiscretization::Explicit => {
+                self.gains
+                    .torque_into(&st.q_star, &st.dq_star, q, dq, &self.g, &mut out.tau)
+            }
+            DampingDiscretization::Implicit => self.gains.implicit_torque_into(
+                &mut self.implicit,
+                &self.mass_q,
+                dt,
+                (&st.q_star, &st.dq_star),
+                (q, dq),
+                &self.g,
+                &mut out.tau,
+            )?,
+        }
         let limited = self.limiter.apply(&mut out.tau, &st.tau, dt);
         st.tau.copy_from_slice(&out.tau);
 

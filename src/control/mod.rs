@@ -8,7 +8,9 @@ mod observer;
 mod scenario;
 
 pub use controller::{Controller, ControllerState, Diagnostics, StepOutput, Targets};
-pub use impedance::{ImpedanceGains, TorqueLimiter};
+pub use impedance::{
+    DampingDiscretization, ImpedanceGains, ImplicitDampingWorkspace, TorqueLimiter,
+};
 pub use observer::{contact_force_estimate, MomentumObserver, ObserverSettings, ObserverState};
 pub use scenario::{
     CartesianLimits, ClikErrorFrom, ClikSettings, GainPreset, PayloadSpec, PreconfigurationMeasure,

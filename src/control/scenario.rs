@@ -1,7 +1,7 @@
 //! A scenario: everything a [`super::Controller`] is built from, as JSON (serde). Unknown fields
 //! are errors; every field has a documented default, so `{}` is a valid scenario.
 
-use super::{ImpedanceGains, ObserverSettings};
+use super::{DampingDiscretization, ImpedanceGains, ObserverSettings};
 use crate::hqp::HqpSettings;
 use crate::impact::ImpactMaterial;
 use crate::plan::PlannerSettings;
@@ -32,6 +32,9 @@ pub struct Scenario {
     pub payload: Option<PayloadSpec>,
     /// Joint impedance gains of eq. 5. Default `precise`.
     pub gains: GainPreset,
+    /// How eq. 5's damping is sampled: `explicit` (default, the measured q̇) or `implicit` (the q̇
+    /// the period ends with, stable at any Δt; [`DampingDiscretization`]).
+    pub damping_discretization: DampingDiscretization,
     /// CLIK task (level 1, eq. 4).
     pub clik: ClikSettings,
     /// Pre-impact reconfiguration (level 2, eq. 16–17).
@@ -70,6 +73,7 @@ impl Default for Scenario {
             contact_offset: [0.0; 3],
             payload: None,
             gains: GainPreset::Precise,
+            damping_discretization: DampingDiscretization::Explicit,
             clik: ClikSettings::default(),
             preconfiguration: PreconfigurationSettings::default(),
             damping: 1e-6,

@@ -6,7 +6,7 @@
 mod alloc_counter;
 use alloc_counter::allocations;
 
-use preimpact::control::{Controller, Scenario, Targets};
+use preimpact::control::{Controller, DampingDiscretization, Scenario, Targets};
 use preimpact::hqp::{DenseHqp, HqpProblem, LevelStatus};
 
 const READY: [f64; 7] = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
@@ -37,7 +37,20 @@ fn the_counter_sees_an_allocation() {
 
 #[test]
 fn steps_do_not_allocate() {
-    let mut ctl = Controller::new(Scenario::default()).unwrap();
+    for damping in [
+        DampingDiscretization::Explicit,
+        DampingDiscretization::Implicit,
+    ] {
+        steps_do_not_allocate_with(damping);
+    }
+}
+
+fn steps_do_not_allocate_with(damping_discretization: DampingDiscretization) {
+    let scenario = Scenario {
+        damping_discretization,
+        ..Scenario::default()
+    };
+    let mut ctl = Controller::new(scenario).unwrap();
     let targets = impact_targets(1);
     let mut q = READY;
     let dq = [0.01; 7];
@@ -50,7 +63,7 @@ fn steps_do_not_allocate() {
     });
     assert_eq!(
         n, 0,
-        "3000 steps through an impact approach made {n} allocations"
+        "3000 steps through an impact approach made {n} allocations ({damping_discretization:?})"
     );
     assert_ne!(
         ctl.output().diagnostics.phase as u8,

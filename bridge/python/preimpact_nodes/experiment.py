@@ -80,8 +80,15 @@ TABLE_OMEGA: Final = 150.0
 # The pre-impact pose's height: the approach quintic lasts 2 h / v, which should fit the paper's 3 s between
 # impacts (with 1 cm: 2.7 s at 7.5 mm/s for 20 N; a slower approach pushes the next impact back).
 PRE_IMPACT_HEIGHT: Final = 0.01
+# Eq. 5's damping sampled at the end of the period (src/control/impedance.rs, DampingDiscretization): with the
+# URDF's wrist inertia Franka's gains have eig(M⁻¹K_d)·Δt up to 3.2 > 2 at 1 kHz, and the explicit law then
+# oscillates at 500 Hz (±0.5 N·m on joints 5 and 7, held by the rate limit), which moves each impact's peak force by
+# up to ±10 % with where the touch falls in the period (tests/impedance_damping.rs).
+IMPLICIT_DAMPING: Final = 1
 SEQUENCE_SPACING_S: Final = 16.0  # a 3 s move and three impacts ~3.7 s apart
-TYPICAL_M_EFF_KG: Final = 7.0  # the Panda's effective mass along z at these postures, to space the calibration
+# The largest normal effective mass along z at these postures (n̂ᵀΩ⁻¹n̂ of the sticking impact: 6.9–11.5 kg), so that
+# the calibration's spacing leaves every approach time enough (a lighter guess cut experiment 2's last impact off).
+SPACING_M_EFF_KG: Final = 12.0
 
 
 @dataclass(frozen=True)
@@ -122,8 +129,8 @@ def experiment_schedule(short: bool = False) -> Schedule:
 
 def calibration_schedule(short: bool = False) -> Schedule:
     """Three forces at each calibration target, one impact per request, spaced for the 3 s move, the approach
-    (2 h / v at the default map's speed for a ~7 kg effective mass) and the 1 s retreat; pre-configuration on for
-    the second target. `short`: two forces per target."""
+    (2 h / v at the default map's speed for the largest effective mass, `SPACING_M_EFF_KG`) and the 1 s retreat;
+    pre-configuration on for the second target. `short`: two forces per target."""
     forces = CALIBRATION_FORCES[1:] if short else CALIBRATION_FORCES
     impacts, pre, t = [], [], 0.5
     for j, target in enumerate(CALIBRATION_TARGETS):
@@ -132,7 +139,7 @@ def calibration_schedule(short: bool = False) -> Schedule:
         for f in forces:
             impacts.append(impact(t, target, f, 1))
             default = Material()
-            speed = default.effective_duration * f / ((1.0 + default.restitution) * TYPICAL_M_EFF_KG)
+            speed = default.effective_duration * f / ((1.0 + default.restitution) * SPACING_M_EFF_KG)
             t += 3.0 + max(0.5, 2.0 * PRE_IMPACT_HEIGHT / speed) + 1.5
     return Schedule(impacts, pre, t + 0.5, None)
 
@@ -198,6 +205,7 @@ def run_file(
         "beta": 0.7,
         "ramp_time": 1.0,
         "planner.pre_impact_height": PRE_IMPACT_HEIGHT,
+        "gains.damping_discretization": IMPLICIT_DAMPING,
         **material.parameters(),
         **(extra or {}),
     }

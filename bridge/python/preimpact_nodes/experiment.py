@@ -20,10 +20,13 @@
 
 Before the experiments, `run` also tries the paper's gains (K_qp = 10 I, K_qd = 2 I) on one impact sequence
 (`results/gains_check/`): in simulation they do not track the approach (see its summary), so the experiments
-use Franka's example gains (`precise`), and the summary says so with the measured figures.
+use Franka's example gains (`precise`), and the summary says so with the measured figures. Every loop tells the
+FMU the table's friction (`friction`, so that its impact model uses the sticking impact's normal mass) and samples
+eq. 5's damping implicitly (`gains.damping_discretization`, see `IMPLICIT_DAMPING`).
 
 `sensitivity` reruns a shortened experiment 1 with the simulator's contact stiffness ±50 %, restitution
-±0.05 and payload mass ±10 % from what the controller assumes, and at 0.05 ms physics → `results/sensitivity.md`.
+±0.05 and payload mass ±10 % from what the controller assumes, and at 0.05 ms physics; and with the controller
+changed instead (the impact-load measure, explicit damping, a frictionless impact model) → `results/sensitivity.md`.
 """
 
 from __future__ import annotations
@@ -873,6 +876,12 @@ def sensitivity(a: argparse.Namespace) -> int:
             {"preconfiguration.measure": 1},
         ),
         Variant(
+            "explicit damping",
+            nominal,
+            "nominal; eq. 5's damping sampled explicitly (eig(M⁻¹K_d)Δt up to 3.2: a 500 Hz ripple)",
+            {"gains.damping_discretization": 0},
+        ),
+        Variant(
             "frictionless model",
             nominal,
             "nominal; the controller assumes μ = 0 (the paper's eq. 10, m = 1/(n̂ᵀΩn̂)), calibrated so",
@@ -886,18 +895,18 @@ def sensitivity(a: argparse.Namespace) -> int:
     for mu in sorted({v.friction for v in variants} - {TABLE_FRICTION}):
         print(f"[sensitivity] calibration in the nominal scene for a controller that assumes μ = {mu} ...", flush=True)
         materials[mu] = material_of(calibrate(out / f"calibration_mu{mu:g}", exp, nominal, a.gains, False, mu))
-    # Per phase a 20 N and a 30 N impact, each request after the previous one's retreat (a 3 s move, a ≤ 2 s
-    # approach, the 1 s retreat); t_m between the phases.
+    # Per phase three 20 N and three 30 N impacts (repeated, so that the table shows their scatter), each request
+    # after the previous one's last retreat (a 3 s move, three impacts 3 s apart); t_m between the phases.
     schedule = Schedule(
         [
-            impact(1.0, TARGET, 20.0, 1),
-            impact(8.0, TARGET, 30.0, 1),
-            impact(16.0, TARGET, 20.0, 1),
-            impact(23.0, TARGET, 30.0, 1),
+            impact(1.0, TARGET, 20.0, 3),
+            impact(14.0, TARGET, 30.0, 3),
+            impact(29.0, TARGET, 20.0, 3),
+            impact(42.0, TARGET, 30.0, 3),
         ],
-        [{"t": 14.0, "on": True}],
-        31.0,
-        14.0,
+        [{"t": 27.5, "on": True}],
+        55.0,
+        27.5,
     )
     limits = effort_limits()
     rows = []
@@ -913,9 +922,10 @@ def sensitivity(a: argparse.Namespace) -> int:
         f"The controller keeps the nominal calibration (e = {material.restitution:.4f}, T0 = "
         f"{1e3 * material.effective_duration:.3f} ms, mass exponent {material.mass_exponent:.3f}, speed exponent "
         f"{material.speed_exponent:.3f}, friction μ = {material.friction:g} as the scene's) and payload "
-        f"{exp.payload_kg} kg; the simulator changes. Per phase one 20 N and one 30 N impact. The last row keeps the "
-        "scene and changes the controller instead: it assumes a frictionless impact (the paper's eq. 10), "
-        "calibrated so; m_eff is then 1/(n̂ᵀΩn̂), elsewhere the sticking impact's n̂ᵀΩ⁻¹n̂.",
+        f"{exp.payload_kg} kg; the simulator changes. Per phase three 20 N and three 30 N impacts. The last rows keep "
+        "the scene and change the controller instead: the impact-load measure at level 2; eq. 5's damping sampled "
+        "explicitly; a frictionless impact model (the paper's eq. 10), calibrated so, whose m_eff is 1/(n̂ᵀΩn̂) where "
+        "the others use the sticking impact's n̂ᵀΩ⁻¹n̂.",
         "",
         "| variant | simulator | phase | peak / desired [N] | force error [%] | peak abs τ2 | peak abs τ3 "
         "| own abs τ2 per newton [N·m/N] | m_eff [kg] | w at contact |",

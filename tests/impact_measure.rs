@@ -1,16 +1,15 @@
 //! Walker's dynamic impact measure (eq. 12): the exact gradient against central finite
 //! differences, the derivatives of M and J it is built on, its invariances, singular
-//! configurations, the eq. 16 QP terms, and allocation-freedom of the evaluation.
+//! configurations, and allocation-freedom of the evaluation (eq. 16's row is tested beside
+//! `tasks::write_impact_measure_rows`).
 
 mod common;
 
-use nalgebra::{DMatrix, DVector, Matrix6xX};
+use nalgebra::{DMatrix, Matrix6xX};
 use preimpact::algorithm::{
     compute_mass_and_gravity, frame_jacobian, frame_jacobian_derivative, mass_matrix_derivative,
 };
-use preimpact::impact::{
-    impact_measure, impact_measure_at, impact_measure_qp_terms, MeasureStatus, MeasureWorkspace,
-};
+use preimpact::impact::{impact_measure, impact_measure_at, MeasureStatus, MeasureWorkspace};
 use preimpact::{sample_models, Data, Model, Payload};
 use proptest::prelude::*;
 
@@ -164,22 +163,6 @@ fn singular_configuration_is_reported_not_garbage() {
         impact_measure_at(&model, &mut data, &mut ws, &q, fixed).unwrap(),
         MeasureStatus::Singular
     );
-}
-
-#[test]
-fn qp_terms_are_eq_16() {
-    let grad = DVector::from_vec(vec![1.0, -2.0, 0.5, 0.0, 3.0, -1.0, 0.25]);
-    let (w, dt) = (4.0, 1e-3);
-    let mut h = DMatrix::from_element(7, 7, f64::NAN);
-    let mut f = DVector::zeros(7);
-    impact_measure_qp_terms(w, &grad, dt, &mut h, &mut f).unwrap();
-    for r in 0..7 {
-        assert!((f[r] + w * dt * grad[r]).abs() < 1e-15);
-        for c in 0..7 {
-            assert!((h[(r, c)] - dt * dt * grad[r] * grad[c]).abs() < 1e-18);
-        }
-    }
-    assert!(impact_measure_qp_terms(w, &grad, dt, &mut DMatrix::zeros(6, 7), &mut f).is_err());
 }
 
 #[test]

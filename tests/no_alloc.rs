@@ -192,9 +192,9 @@ fn impact_physics_does_not_allocate() {
     use preimpact::algorithm::{frame_jacobian_derivative, mass_matrix_derivative};
     use preimpact::impact::{
         approach_speed_for_impulse, compute_contact_terms, impact_measure, impact_measure_at,
-        impact_measure_qp_terms, impulse, impulse_with_friction, velocity_jump_into,
-        ContactWorkspace, MeasureWorkspace,
+        impulse, impulse_with_friction, velocity_jump_into, ContactWorkspace, MeasureWorkspace,
     };
+    use preimpact::tasks::write_impact_measure_rows;
     let model = sample_models::panda();
     let mut data = Data::new(&model);
     let tcp = model.frame_id(sample_models::PANDA_TCP).expect("TCP frame");
@@ -202,8 +202,8 @@ fn impact_physics_does_not_allocate() {
     let mut mws = MeasureWorkspace::new(&model);
     let mut dm = nalgebra::DMatrix::zeros(model.nv, model.nv);
     let mut dj = Matrix6xX::zeros(model.nv);
-    let mut h = nalgebra::DMatrix::zeros(model.nv, model.nv);
-    let mut f = DVector::zeros(model.nv);
+    let mut a = nalgebra::DMatrix::zeros(1, model.nv);
+    let mut b = DVector::zeros(1);
     let mut jump = [0.0; 7];
     let q = [0.3, -0.4, 0.5, -1.8, 0.6, 1.9, -0.7];
     let v = [0.0, 0.1, 0.0, -0.1, 0.0, 0.05, 0.0];
@@ -257,9 +257,9 @@ fn impact_physics_does_not_allocate() {
             allocations(|| frame_jacobian_derivative(&model, &data, tcp, 2, &mut dj).expect("dJ")),
         ),
         (
-            "impact_measure_qp_terms",
+            "write_impact_measure_rows",
             allocations(|| {
-                impact_measure_qp_terms(mws.w, &mws.grad, 1e-3, &mut h, &mut f).expect("eq. 16")
+                write_impact_measure_rows(&mut a, &mut b, 0, mws.w, &mws.grad, 1e-3, 0.7)
             }),
         ),
     ];

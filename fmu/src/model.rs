@@ -29,7 +29,6 @@ use preimpact::control::{
     Controller, ControllerState, GainPreset, ImpedanceGains, PayloadSpec, Scenario, StepOutput,
     Targets,
 };
-use preimpact::hqp::LevelStatus;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -339,15 +338,6 @@ pub struct Model {
     /// Initialization Mode's controller and the parameters it was built from (reused when
     /// initialization ends with the same parameters).
     preview: Option<(Parameters, Controller)>,
-}
-
-fn status_code(s: &LevelStatus) -> i32 {
-    match s {
-        LevelStatus::Optimal => 0,
-        LevelStatus::Infeasible => 1,
-        LevelStatus::IterationLimit => 2,
-        LevelStatus::NumericalError => 3,
-    }
 }
 
 impl Model {
@@ -728,7 +718,7 @@ impl Model {
         outputs.predicted_impulse = d.predicted_impulse;
         outputs.phase = d.phase as i32;
         for (s, l) in outputs.hqp_status.iter_mut().zip(&d.hqp_status) {
-            *s = status_code(l);
+            *s = *l as i32;
         }
         let clamp = |n: u32| i32::try_from(n).unwrap_or(i32::MAX);
         outputs.impact_contacts = clamp(d.impacts.0);

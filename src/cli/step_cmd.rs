@@ -158,16 +158,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     let contact = ctl.contact_frame();
     let mut data = Data::new(&model);
     if let Some(p) = &scenario.payload {
-        let i = nalgebra::Matrix3::from_fn(|r, c| p.inertia[r][c]);
-        data.set_payload(
-            &model,
-            tool,
-            preimpact::Payload {
-                mass: p.mass,
-                com: p.com.into(),
-                inertia_com: i,
-            },
-        )?;
+        data.set_payload(&model, tool, preimpact::Payload::from(p))?;
     }
     let settings = SimSettings {
         table: Some(preimpact::sim::Table {

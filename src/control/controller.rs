@@ -193,16 +193,7 @@ impl Controller {
         let tool = contact_frame(&mut model, mounted, scenario.contact_offset)?;
         let mut data = Data::new(&model);
         if let Some(p) = &scenario.payload {
-            let i = Matrix3::from_fn(|r, c| p.inertia[r][c]);
-            data.set_payload(
-                &model,
-                mounted,
-                Payload {
-                    mass: p.mass,
-                    com: Vector3::from(p.com),
-                    inertia_com: i,
-                },
-            )?;
+            data.set_payload(&model, mounted, Payload::from(p))?;
         }
         let gains = scenario.gains.gains(n)?;
         let max = match &scenario.torque.max {

@@ -6,7 +6,8 @@ use crate::hqp::HqpSettings;
 use crate::impact::ImpactMaterial;
 use crate::plan::PlannerSettings;
 use crate::tasks::VelocityBoundSettings;
-use crate::Error;
+use crate::{Error, Payload};
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -102,6 +103,16 @@ pub struct PayloadSpec {
     /// Inertia about the centre of mass, tool-frame axes [kg·m²]. Default zero (point mass).
     #[serde(default)]
     pub inertia: [[f64; 3]; 3],
+}
+
+impl From<&PayloadSpec> for Payload {
+    fn from(p: &PayloadSpec) -> Self {
+        Payload {
+            mass: p.mass,
+            com: Vector3::from(p.com),
+            inertia_com: Matrix3::from_fn(|r, c| p.inertia[r][c]),
+        }
+    }
 }
 
 /// Which impedance gains eq. 5 uses.

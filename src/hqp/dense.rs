@@ -129,11 +129,6 @@ impl DenseHqp {
         })
     }
 
-    /// The settings it was built with.
-    pub fn settings(&self) -> &HqpSettings {
-        &self.settings
-    }
-
     /// Solves every level of `problem`, which must have the structure given to
     /// [`DenseHqp::new`]. Bad input (sizes, non-finite data, crossed bounds) is an `Err`; every
     /// numerical outcome is in the solution's statuses, with a finite χ. Allocation-free.

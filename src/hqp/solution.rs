@@ -4,21 +4,23 @@ use super::problem::{Constraints, HqpProblem};
 use nalgebra::{DMatrix, DVector};
 use serde::Serialize;
 
-/// Numerical outcome of one level.
+/// Numerical outcome of one level. `as u8` gives the code the FMU reports (as for
+/// [`crate::plan::Phase`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[repr(u8)]
 pub enum LevelStatus {
     /// The level's optimum within the constraints and the optimal sets of the levels above.
-    Optimal,
+    Optimal = 0,
     /// The level has no optimum as posed. Either the constraints are inconsistent, and the level
     /// was then solved optimally on their least-violation relaxation (see
     /// [`super::DenseHqp::effective_constraints`]); or its objective is unbounded below on its
     /// feasible set, and χ is the last feasible point reached.
-    Infeasible,
+    Infeasible = 1,
     /// The iteration limit was reached; χ is the last (feasible) iterate.
-    IterationLimit,
+    IterationLimit = 2,
     /// A numerical failure; χ is the best feasible point found before it (at worst the level
     /// above's optimum).
-    NumericalError,
+    NumericalError = 3,
 }
 
 /// The result of solving every level.

@@ -210,23 +210,3 @@ pub fn impact_measure_at(
     compute_mass_and_gravity(model, data, q)?;
     impact_measure(model, data, ws, frame)
 }
-
-/// The QP terms of eq. 16, `½ q̇ᵀ H q̇ + fᵀ q̇` with `H = Δt² ∇w ∇wᵀ` and `f = −w Δt ∇w`: the
-/// Hessian-free surrogate of maximising the linearised `w(q + Δt q̇)` (eq. 14–15). Allocation-free.
-pub fn impact_measure_qp_terms(
-    w: f64,
-    grad: &DVector<f64>,
-    dt: f64,
-    h: &mut DMatrix<f64>,
-    f: &mut DVector<f64>,
-) -> Result<(), Error> {
-    let n = grad.len();
-    check::size("H rows", h.nrows(), n)?;
-    check::size("H columns", h.ncols(), n)?;
-    check::size("f", f.len(), n)?;
-    h.fill(0.0);
-    h.ger(dt * dt, grad, grad, 0.0);
-    f.copy_from(grad);
-    *f *= -w * dt;
-    Ok(())
-}

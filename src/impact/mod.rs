@@ -1,6 +1,6 @@
 //! The paper's Section III: the impulsive contact model (eq. 6–11), the force⇄impulse map and its
 //! identification with the restitution coefficient, and Walker's dynamic impact measure (eq. 12)
-//! with its exact gradient and QP terms (eq. 16).
+//! with its exact gradient; eq. 16's least-squares row is [`crate::tasks::write_impact_measure_rows`].
 
 mod contact;
 mod identification;
@@ -17,6 +17,5 @@ pub use identification::{
 };
 pub use material::ImpactMaterial;
 pub use measure::{
-    impact_measure, impact_measure_at, impact_measure_qp_terms, impact_measure_value,
-    MeasureStatus, MeasureWorkspace,
+    impact_measure, impact_measure_at, impact_measure_value, MeasureStatus, MeasureWorkspace,
 };

@@ -1,7 +1,7 @@
 use super::{Model, Payload};
 use crate::spatial::{Force, Inertia, Motion, Se3, WorldInertia};
 use crate::Error;
-use nalgebra::{Cholesky, DMatrix, DVector, Dyn, Vector3};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 /// The preallocated workspace of every algorithm (Pinocchio's `Data`). [`Data::new`] allocates all
 /// buffers once; the algorithms only write into them.
@@ -127,10 +127,5 @@ impl Data {
     /// The attached payload and its frame, if any.
     pub fn payload(&self) -> Option<(usize, Payload)> {
         self.payload
-    }
-
-    /// World position of the origin of joint `i` (shorthand for `omi[i].translation`).
-    pub fn joint_position(&self, i: usize) -> Vector3<f64> {
-        self.omi[i].translation
     }
 }

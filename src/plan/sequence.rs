@@ -251,11 +251,6 @@ impl Planner {
         self.request.or(self.pending).map(|r| r.normal)
     }
 
-    /// The current phase.
-    pub fn phase(&self) -> Phase {
-        self.phase
-    }
-
     /// Impacts with detected contact, and impacts that overshot without contact, so far.
     pub fn counts(&self) -> (u32, u32) {
         (self.contacts, self.missed)

@@ -20,6 +20,12 @@ pub(crate) fn size(what: &'static str, input: usize, required: usize) -> Result<
 #[inline]
 pub(crate) fn joint_vector(what: &'static str, x: &[f64], required: usize) -> Result<(), Error> {
     size(what, x.len(), required)?;
+    finite(what, x)
+}
+
+/// `Err(NotFinite)` at the first element of `x` that is not finite.
+#[inline]
+pub(crate) fn finite(what: &'static str, x: &[f64]) -> Result<(), Error> {
     match x.iter().position(|v| !v.is_finite()) {
         Some(index) => Err(Error::NotFinite {
             what,
@@ -38,4 +44,45 @@ pub(crate) fn index(what: &'static str, index: usize, len: usize) -> Result<(), 
     } else {
         Err(Error::IndexOutOfRange { what, index, len })
     }
+}
+
+/// `Err(OutOfRange)` unless `ok`; `expected` states the domain of `what` in words.
+#[inline]
+pub(crate) fn within(
+    what: &'static str,
+    value: f64,
+    ok: bool,
+    expected: &'static str,
+) -> Result<(), Error> {
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::OutOfRange {
+            what,
+            value,
+            expected,
+        })
+    }
+}
+
+/// `Err(OutOfRange)` unless `value` is finite and > 0.
+#[inline]
+pub(crate) fn positive(what: &'static str, value: f64) -> Result<(), Error> {
+    within(
+        what,
+        value,
+        value.is_finite() && value > 0.0,
+        "finite and > 0",
+    )
+}
+
+/// `Err(OutOfRange)` unless `value` is finite and ≥ 0.
+#[inline]
+pub(crate) fn non_negative(what: &'static str, value: f64) -> Result<(), Error> {
+    within(
+        what,
+        value,
+        value.is_finite() && value >= 0.0,
+        "finite and ≥ 0",
+    )
 }

@@ -203,10 +203,13 @@ impl Controller {
             }
             None => model.effort_limit(),
         };
-        if max.iter().any(|m| !(m.is_finite() && *m > 0.0)) {
-            return Err(Error::InvalidProblem(
-                "torque limits must be finite and > 0 (check the URDF efforts)".into(),
-            ));
+        for &m in &max {
+            check::within(
+                "torque.max",
+                m,
+                m.is_finite() && m > 0.0,
+                "finite and > 0 (check the URDF efforts)",
+            )?;
         }
         let limiter = TorqueLimiter {
             max,
@@ -331,12 +334,7 @@ impl Controller {
             ("dq_star", &state.dq_star),
             ("tau", &state.tau),
         ] {
-            check::size(what, v.len(), n)?;
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(Error::InvalidProblem(format!(
-                    "snapshot: {what} is not finite"
-                )));
-            }
+            check::joint_vector(what, v, n)?;
         }
         // The rate limiter's anchor must be a torque the limiter could have produced.
         if let Some(i) = (0..n).find(|&i| state.tau[i].abs() > self.limiter.max[i]) {

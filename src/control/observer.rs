@@ -22,7 +22,7 @@
 //! eq. 11) exerts no moment there, so for n ≥ 6 and J of full rank the force is recovered exactly.
 
 use crate::algorithm::mass_matrix_derivative_dot;
-use crate::{Data, Error, Model};
+use crate::{check, Data, Error, Model};
 use nalgebra::{DMatrix, Matrix6, Matrix6xX, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
@@ -46,14 +46,13 @@ impl Default for ObserverSettings {
 impl ObserverSettings {
     /// Checks the domain; `period` is the control period [s].
     pub fn validate(&self, period: f64) -> Result<(), Error> {
-        if !(self.gain.is_finite() && self.gain > 0.0 && self.gain * period <= 1.0) {
-            return Err(Error::InvalidProblem(format!(
-                "observer.gain must be > 0 and at most 1/control_period = {}, got {}",
-                1.0 / period,
-                self.gain
-            )));
-        }
-        Ok(())
+        let k = self.gain;
+        check::within(
+            "observer.gain",
+            k,
+            k.is_finite() && k > 0.0 && k * period <= 1.0,
+            "finite, > 0 and at most 1/control_period",
+        )
     }
 }
 
@@ -88,12 +87,7 @@ impl ObserverState {
             ("observer.residual", &self.residual),
             ("observer.beta", &self.beta),
         ] {
-            crate::check::size(what, v.len(), n)?;
-            if v.iter().any(|x| !x.is_finite()) {
-                return Err(Error::InvalidProblem(format!(
-                    "snapshot: {what} is not finite"
-                )));
-            }
+            check::joint_vector(what, v, n)?;
         }
         Ok(())
     }

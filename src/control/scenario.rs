@@ -6,7 +6,7 @@ use crate::hqp::HqpSettings;
 use crate::impact::ImpactMaterial;
 use crate::plan::PlannerSettings;
 use crate::tasks::VelocityBoundSettings;
-use crate::{Error, Payload};
+use crate::{check, Error, Payload};
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -135,19 +135,10 @@ impl GainPreset {
             GainPreset::Precise => ImpedanceGains::precise(),
             GainPreset::Custom(g) => g.clone(),
         };
-        if g.stiffness.len() != n || g.damping.len() != n {
-            return Err(Error::InvalidProblem(format!(
-                "gains: {} stiffness and {} damping values for a {n}-joint model",
-                g.stiffness.len(),
-                g.damping.len()
-            )));
-        }
-        if g.stiffness
-            .iter()
-            .chain(&g.damping)
-            .any(|v| !(v.is_finite() && *v >= 0.0))
-        {
-            return Err(Error::InvalidProblem("gains must be finite and ≥ 0".into()));
+        check::size("gains.stiffness", g.stiffness.len(), n)?;
+        check::size("gains.damping", g.damping.len(), n)?;
+        for &v in g.stiffness.iter().chain(&g.damping) {
+            check::non_negative("gains", v)?;
         }
         Ok(g)
     }
@@ -342,9 +333,6 @@ impl Scenario {
 
     /// Checks the domain of every number.
     pub fn validate(&self) -> Result<(), Error> {
-        let bad = |what: &str, v: f64| {
-            Error::InvalidProblem(format!("{what} must be finite and > 0, got {v}"))
-        };
         let positive = [
             ("control_period", self.control_period),
             (
@@ -358,57 +346,30 @@ impl Scenario {
             ("max_tracking_error", self.max_tracking_error),
         ];
         for (what, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(bad(what, v));
-            }
+            check::positive(what, v)?;
         }
-        let nonneg = [
+        let non_negative = [
             ("preconfiguration.alpha", self.preconfiguration.alpha),
             ("preconfiguration.beta", self.preconfiguration.beta),
             ("damping", self.damping),
             ("bounds.position_margin", self.bounds.position_margin),
         ];
-        for (what, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::InvalidProblem(format!(
-                    "{what} must be finite and ≥ 0, got {v}"
-                )));
-            }
+        for (what, v) in non_negative {
+            check::non_negative(what, v)?;
         }
-        if self.bounds.velocity_scale > 1.0 {
-            return Err(Error::InvalidProblem(
-                "bounds.velocity_scale must be ≤ 1".into(),
-            ));
-        }
-        if self
-            .clik
-            .gains
-            .iter()
-            .any(|g| !(g.is_finite() && *g >= 0.0))
-        {
-            return Err(Error::InvalidProblem(
-                "clik.gains must be finite and ≥ 0".into(),
-            ));
+        let scale = self.bounds.velocity_scale;
+        check::within("bounds.velocity_scale", scale, scale <= 1.0, "≤ 1")?;
+        for &g in &self.clik.gains {
+            check::non_negative("clik.gains", g)?;
         }
         if let Some(c) = &self.cartesian_limits {
-            if !(c.linear > 0.0 && c.angular > 0.0 && c.linear.is_finite() && c.angular.is_finite())
-            {
-                return Err(Error::InvalidProblem(
-                    "cartesian_limits must be finite and > 0".into(),
-                ));
-            }
+            check::positive("cartesian_limits.linear", c.linear)?;
+            check::positive("cartesian_limits.angular", c.angular)?;
         }
         if let Some(p) = &self.payload {
-            let finite = p
-                .com
-                .iter()
-                .chain(p.inertia.iter().flatten())
-                .all(|v| v.is_finite());
-            if !(p.mass.is_finite() && p.mass >= 0.0 && finite) {
-                return Err(Error::InvalidProblem(
-                    "payload: mass ≥ 0 and finite com/inertia required".into(),
-                ));
-            }
+            check::non_negative("payload.mass", p.mass)?;
+            check::finite("payload.com", &p.com)?;
+            check::finite("payload.inertia", p.inertia.as_flattened())?;
         }
         for (i, s) in self.schedule.iter().enumerate() {
             let finite = s.position.iter().chain(&s.normal).all(|v| v.is_finite());

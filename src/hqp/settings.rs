@@ -1,6 +1,6 @@
 //! Solver settings, shared by [`super::DenseHqp`] and [`super::ClarabelHqp`].
 
-use crate::Error;
+use crate::{check, Error};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the HQP solvers, fixed at construction. A scenario's JSON deserialises into it;
@@ -37,25 +37,19 @@ impl Default for HqpSettings {
 impl HqpSettings {
     /// `Err(OutOfRange)` for a zero iteration limit or a tolerance that is not in `(0, 1)`.
     pub fn validate(&self) -> Result<(), Error> {
-        if self.max_iterations == 0 {
-            return Err(Error::OutOfRange {
-                what: "max_iterations",
-                value: 0.0,
-                expected: "at least 1",
-            });
-        }
+        let iterations = self.max_iterations;
+        check::within(
+            "max_iterations",
+            iterations as f64,
+            iterations > 0,
+            "at least 1",
+        )?;
         for (what, value) in [
             ("feasibility_tolerance", self.feasibility_tolerance),
             ("rank_tolerance", self.rank_tolerance),
             ("optimality_tolerance", self.optimality_tolerance),
         ] {
-            if !(value > 0.0 && value < 1.0) {
-                return Err(Error::OutOfRange {
-                    what,
-                    value,
-                    expected: "in (0, 1)",
-                });
-            }
+            check::within(what, value, value > 0.0 && value < 1.0, "in (0, 1)")?;
         }
         Ok(())
     }

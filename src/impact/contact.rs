@@ -162,15 +162,7 @@ pub fn normal_effective_mass(
 }
 
 fn check_friction(mu: f64) -> Result<(), Error> {
-    if mu.is_finite() && mu >= 0.0 {
-        Ok(())
-    } else {
-        Err(Error::OutOfRange {
-            what: "friction coefficient",
-            value: mu,
-            expected: "finite and ≥ 0",
-        })
-    }
+    check::non_negative("friction coefficient", mu)
 }
 
 /// Unit normal from a user-given direction, or an error saying what is wrong with it.
@@ -187,15 +179,7 @@ fn unit_normal(normal: &Vector3<f64>) -> Result<Vector3<f64>, Error> {
 }
 
 fn check_restitution(e: f64) -> Result<(), Error> {
-    if (0.0..=1.0).contains(&e) {
-        Ok(())
-    } else {
-        Err(Error::OutOfRange {
-            what: "restitution",
-            value: e,
-            expected: "0 ≤ e ≤ 1",
-        })
-    }
+    check::within("restitution", e, (0.0..=1.0).contains(&e), "0 ≤ e ≤ 1")
 }
 
 /// Eq. 10: impulse magnitude for contact-point velocity `v`, Ω, restitution `e` and the surface
@@ -249,13 +233,12 @@ pub fn approach_speed_for_impulse(
     impulse: f64,
 ) -> Result<f64, Error> {
     check_restitution(restitution)?;
-    if !(impulse.is_finite() && impulse >= 0.0) {
-        return Err(Error::OutOfRange {
-            what: "desired impulse",
-            value: impulse,
-            expected: "finite and ≥ 0 N·s",
-        });
-    }
+    check::within(
+        "desired impulse",
+        impulse,
+        impulse.is_finite() && impulse >= 0.0,
+        "finite and ≥ 0 N·s",
+    )?;
     let nm = normal_effective_mass(terms, normal, friction)?;
     Ok(impulse / ((1.0 + restitution) * nm.mass))
 }

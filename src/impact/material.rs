@@ -1,4 +1,4 @@
-use crate::Error;
+use crate::{check, Error};
 use serde::{Deserialize, Serialize};
 
 /// What the controller needs to know about the surface it hits: the restitution coefficient `e`
@@ -79,53 +79,32 @@ impl ImpactMaterial {
 
     /// Checks the domain of both parameters.
     pub fn validate(&self) -> Result<(), Error> {
-        if !(0.0..=1.0).contains(&self.restitution) {
-            return Err(Error::OutOfRange {
-                what: "restitution",
-                value: self.restitution,
-                expected: "0 ≤ e ≤ 1",
-            });
-        }
-        if !(self.effective_duration.is_finite() && self.effective_duration > 0.0) {
-            return Err(Error::OutOfRange {
-                what: "effective contact duration",
-                value: self.effective_duration,
-                expected: "finite and > 0 s",
-            });
-        }
-        for (what, v) in [
-            ("reference mass", self.reference_mass),
-            ("reference speed", self.reference_speed),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(Error::OutOfRange {
-                    what,
-                    value: v,
-                    expected: "finite and > 0",
-                });
-            }
-        }
-        if !(self.friction.is_finite() && self.friction >= 0.0) {
-            return Err(Error::OutOfRange {
-                what: "friction coefficient",
-                value: self.friction,
-                expected: "finite and ≥ 0",
-            });
-        }
-        if !(self.mass_exponent.is_finite() && self.mass_exponent.abs() <= 2.0) {
-            return Err(Error::OutOfRange {
-                what: "mass exponent",
-                value: self.mass_exponent,
-                expected: "within [-2, 2] (linear contact 0.5, Hertz 0.4, MuJoCo 0)",
-            });
-        }
-        if !(self.speed_exponent.is_finite() && (-2.0..=0.5).contains(&self.speed_exponent)) {
-            return Err(Error::OutOfRange {
-                what: "speed exponent",
-                value: self.speed_exponent,
-                expected: "within [-2, 0.5] (Hertz -0.2; the closed form needs < 1)",
-            });
-        }
+        let e = self.restitution;
+        check::within("restitution", e, (0.0..=1.0).contains(&e), "0 ≤ e ≤ 1")?;
+        let t = self.effective_duration;
+        check::within(
+            "effective contact duration",
+            t,
+            t.is_finite() && t > 0.0,
+            "finite and > 0 s",
+        )?;
+        check::positive("reference mass", self.reference_mass)?;
+        check::positive("reference speed", self.reference_speed)?;
+        check::non_negative("friction coefficient", self.friction)?;
+        let a = self.mass_exponent;
+        check::within(
+            "mass exponent",
+            a,
+            a.is_finite() && a.abs() <= 2.0,
+            "within [-2, 2] (linear contact 0.5, Hertz 0.4, MuJoCo 0)",
+        )?;
+        let b = self.speed_exponent;
+        check::within(
+            "speed exponent",
+            b,
+            b.is_finite() && (-2.0..=0.5).contains(&b),
+            "within [-2, 0.5] (Hertz -0.2; the closed form needs < 1)",
+        )?;
         Ok(())
     }
 

@@ -93,11 +93,7 @@ impl PlannerSettings {
             ),
         ];
         for (what, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(crate::Error::InvalidProblem(format!(
-                    "{what} must be finite and > 0, got {v}"
-                )));
-            }
+            crate::check::positive(what, v)?;
         }
         if self.min_approach_speed > self.max_approach_speed {
             return Err(crate::Error::InvalidProblem(

@@ -91,13 +91,7 @@ impl RigidSim {
     ) -> Result<Self, Error> {
         check::joint_vector("q0", q0, model.nv)?;
         check::index("tool frame", tool, model.frames.len())?;
-        if !(settings.substep.is_finite() && settings.substep > 0.0) {
-            return Err(Error::OutOfRange {
-                what: "substep",
-                value: settings.substep,
-                expected: "> 0 s",
-            });
-        }
+        check::positive("substep", settings.substep)?;
         let n = model.nv;
         let friction = (settings.friction && n == 7).then(GazFriction::panda);
         Ok(Self {

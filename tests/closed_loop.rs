@@ -82,7 +82,7 @@ fn a_planned_impact_in_closed_loop() {
     }
     let d = &ctl.output().diagnostics;
     assert_eq!(
-        d.impacts,
+        (d.impacts.contacts, d.impacts.missed),
         (2, 0),
         "both impacts hit the table and were detected"
     );

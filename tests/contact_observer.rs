@@ -73,7 +73,7 @@ fn one_impact(height: f64, detection: ContactDetection) -> Option<Touch> {
                     touch: t0,
                     detected: t,
                     estimate: d.contact_force[2],
-                    misses: d.impacts.1,
+                    misses: d.impacts.missed,
                 });
             }
         }
@@ -260,5 +260,6 @@ fn the_contact_point_is_where_the_scenario_puts_it() {
         "face at {face_z} m on touching"
     );
     assert!((tcp_z - NOMINAL - 0.0125).abs() < 1e-3, "TCP at {tcp_z} m");
-    assert_eq!(ctl.output().diagnostics.impacts, (1, 0));
+    let impacts = ctl.output().diagnostics.impacts;
+    assert_eq!((impacts.contacts, impacts.missed), (1, 0));
 }

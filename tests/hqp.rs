@@ -368,7 +368,8 @@ fn solve(p: &HqpProblem) -> (HqpSolution, DenseHqp) {
 
 /// Level 1 of a K-level problem alone.
 fn first_level_only(p: &HqpProblem) -> HqpProblem {
-    let (_, mc, me) = p.structure();
+    let s = p.structure();
+    let (mc, me) = (s.general_rows, s.equality_rows);
     let mut q = HqpProblem::new(p.n, &[p.levels[0].a.nrows()], mc, me).expect("structure");
     q.levels[0] = p.levels[0].clone();
     q.constraints = p.constraints.clone();
@@ -501,7 +502,7 @@ fn carried_equalities_hold_at_every_level() {
     for _ in 0..500 {
         let p = mixed_problem(&mut rng);
         let (s, d) = solve(&p);
-        let (_, _, me) = p.structure();
+        let me = p.structure().equality_rows;
         let mut count = me;
         for k in 0..p.levels.len() {
             let (rows, rhs) = d.carried_equalities(&p, k);

@@ -75,7 +75,7 @@ fn run(table: bool, repetitions: u32, duration: f64) -> Run {
             force,
         };
     }
-    out.counts = planner.counts();
+    out.counts = planner.counts().into();
     out.asked = asked;
     out
 }
@@ -192,5 +192,5 @@ fn slow_approaches_push_the_next_impact_back_instead_of_overlapping() {
     }
     assert_eq!(starts.len(), 2);
     assert!(starts[1] - starts[0] > 4.3, "{starts:?}");
-    assert_eq!(planner.counts(), (2, 0));
+    assert_eq!(<(u32, u32)>::from(planner.counts()), (2, 0));
 }

@@ -30,7 +30,7 @@
 
 use crate::abi::{self, cstring, out, slice, slice_mut, string, unsupported, Face, Setup};
 use crate::instance::{Instance, Logger, Problem, State, StateMask};
-use crate::model::{Model, ModelError};
+use crate::model::{ModelError, ModelInstance};
 use crate::variables::{Causality, Kind, Vr};
 use std::ffi::{c_char, c_int, c_void};
 use std::fmt;
@@ -488,7 +488,7 @@ unsafe fn get<T>(
     nvr: usize,
     values: *mut T,
     n_values: usize,
-    mut read: impl FnMut(&mut Model, u32) -> Result<T, ModelError>,
+    mut read: impl FnMut(&mut ModelInstance, u32) -> Result<T, ModelError>,
 ) -> fmi3Status {
     guard(c, Api::Get(ty), |inst| {
         let vr = scalars(vr, nvr, n_values)?;
@@ -505,7 +505,7 @@ unsafe fn set<T: Copy>(
     nvr: usize,
     values: *const T,
     n_values: usize,
-    mut write: impl FnMut(&mut Model, u32, T) -> Result<(), ModelError>,
+    mut write: impl FnMut(&mut ModelInstance, u32, T) -> Result<(), ModelError>,
 ) -> fmi3Status {
     guard(c, Api::Set(ty), |inst| {
         let vr = scalars(vr, nvr, n_values)?;
@@ -786,7 +786,7 @@ pub unsafe extern "C" fn fmi3GetFloat64(
         nValueReferences,
         values,
         nValues,
-        Model::get_real,
+        ModelInstance::get_real,
     )
 }
 
@@ -886,7 +886,7 @@ pub unsafe extern "C" fn fmi3GetInt32(
         nValueReferences,
         values,
         nValues,
-        Model::get_integer,
+        ModelInstance::get_integer,
     )
 }
 
@@ -1066,7 +1066,7 @@ pub unsafe extern "C" fn fmi3SetFloat64(
         nValueReferences,
         values,
         nValues,
-        Model::set_real,
+        ModelInstance::set_real,
     )
 }
 
@@ -1166,7 +1166,7 @@ pub unsafe extern "C" fn fmi3SetInt32(
         nValueReferences,
         values,
         nValues,
-        Model::set_integer,
+        ModelInstance::set_integer,
     )
 }
 

@@ -1,8 +1,8 @@
 //! One FMU instance and its FMI-version-independent lifecycle (STYLE.md items 11, 13, 14): the
 //! state, the communication time, the logger, the FMU states it owns, and the calls into the
-//! [`Model`]. The state-machine table itself sits at the top of each glue file (`fmi2.rs`).
+//! [`ModelInstance`]. The state-machine table itself sits at the top of each glue file (`fmi2.rs`).
 
-use crate::model::{Model, ModelError, ModelSnapshot};
+use crate::model::{ModelError, ModelInstance, ModelSnapshot};
 use serde::{Deserialize, Serialize};
 use std::collections::HashSet;
 
@@ -247,7 +247,7 @@ pub struct Instance {
     /// still reports Warning and worse.
     pub silent_when_off: bool,
     /// The controller adapter.
-    pub model: Model,
+    pub model: ModelInstance,
     start_time: f64,
     stop_time: Option<f64>,
     clock: Clock,
@@ -271,7 +271,7 @@ impl Instance {
             state: State::Instantiated,
             logging_on,
             silent_when_off: false,
-            model: Model::new(resources),
+            model: ModelInstance::new(resources),
             start_time: 0.0,
             stop_time: None,
             clock: Clock::start(0.0),

@@ -3,7 +3,7 @@
 //! initialization ends, and steps it. It never sees an FMI type; the glue never sees the robot.
 //!
 //! Behaviour worth knowing:
-//! - Parameters are `fixed`: settable until [`Model::exit_initialization`], rejected afterwards.
+//! - Parameters are `fixed`: settable until [`ModelInstance::exit_initialization`], rejected afterwards.
 //!   Outputs and `time` are never settable.
 //! - The robot description is the `urdf` parameter: a path relative to the FMU's resources
 //!   directory (default `panda.urdf`, the shipped `resources/panda.urdf`) or an absolute path.
@@ -20,7 +20,7 @@
 //!   any input the core rejects) make the step [`ModelError::Discard`]: nothing changes (every
 //!   output, `time` and the controller stay as before the call, as FMI 3 asks of a discarded
 //!   step), so fixing the inputs and repeating the step gives bit for bit what the step would
-//!   have given. Only a refused step (an error of the caller) moves τ to [`Model::hold`].
+//!   have given. Only a refused step (an error of the caller) moves τ to [`ModelInstance::hold`].
 //! - `compute_time` is the wall-clock time of the last step's controller work: a diagnostic,
 //!   the one output that is not reproducible.
 
@@ -259,7 +259,7 @@ pub struct Outputs {
     contact_force: [f64; 3],
 }
 
-/// Everything that restores a [`Model`] exactly.
+/// Everything that restores a [`ModelInstance`] exactly.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSnapshot {
@@ -319,7 +319,7 @@ impl Slot<'_> {
 }
 
 /// The controller as the FMU sees it.
-pub struct Model {
+pub struct ModelInstance {
     time: f64,
     /// The time of control tick 0.
     start_time: f64,
@@ -340,11 +340,11 @@ pub struct Model {
     preview: Option<(Parameters, Controller)>,
 }
 
-impl Model {
+impl ModelInstance {
     /// A model holding the start values of the table; no controller yet. `resources` is the
     /// FMU's resources directory, against which a relative `urdf` is resolved.
-    pub fn new(resources: Option<PathBuf>) -> Model {
-        let mut m = Model {
+    pub fn new(resources: Option<PathBuf>) -> ModelInstance {
+        let mut m = ModelInstance {
             time: 0.0,
             start_time: 0.0,
             ticks: 0,
@@ -721,8 +721,8 @@ impl Model {
             *s = *l as i32;
         }
         let clamp = |n: u32| i32::try_from(n).unwrap_or(i32::MAX);
-        outputs.impact_contacts = clamp(d.impacts.0);
-        outputs.impact_misses = clamp(d.impacts.1);
+        outputs.impact_contacts = clamp(d.impacts.contacts);
+        outputs.impact_misses = clamp(d.impacts.missed);
         outputs.reference_position = d.reference_position;
         outputs.reference_velocity = d.reference_velocity;
         outputs.effective_mass = d.effective_mass;
@@ -1070,14 +1070,14 @@ mod tests {
     use crate::description::model_description_fmi2;
     use crate::variables::COUNT;
 
-    fn ready() -> Model {
-        let mut m = Model::new(Some(crate::tests::resources()));
+    fn ready() -> ModelInstance {
+        let mut m = ModelInstance::new(Some(crate::tests::resources()));
         m.exit_initialization(0.0)
             .expect("default parameters are valid");
         m
     }
 
-    fn outputs_bits(m: &mut Model) -> Vec<u64> {
+    fn outputs_bits(m: &mut ModelInstance) -> Vec<u64> {
         VARIABLES
             .iter()
             .filter(|v| {
@@ -1095,7 +1095,7 @@ mod tests {
     fn every_xml_variable_is_dispatched_with_its_type_and_nothing_else_is() {
         let xml = model_description_fmi2("2026-01-01T00:00:00Z");
         let vars = crate::description::tests::parse_variables(&xml);
-        let mut m = Model::new(Some(crate::tests::resources()));
+        let mut m = ModelInstance::new(Some(crate::tests::resources()));
         for (vr, ty, name) in &vars {
             let (r, i, b) = (
                 m.get_real(*vr).is_ok(),
@@ -1128,7 +1128,7 @@ mod tests {
 
     #[test]
     fn start_values_are_those_of_the_table() {
-        let mut m = Model::new(Some(crate::tests::resources()));
+        let mut m = ModelInstance::new(Some(crate::tests::resources()));
         for v in VARIABLES {
             match v.kind {
                 Kind::Real(Some(s)) => assert_eq!(m.get_real(v.vr as u32), Ok(s), "{}", v.name),
@@ -1145,7 +1145,7 @@ mod tests {
 
     #[test]
     fn set_respects_causality_type_and_phase() {
-        let mut m = Model::new(Some(crate::tests::resources()));
+        let mut m = ModelInstance::new(Some(crate::tests::resources()));
         assert!(m.set_real(Vr::Alpha as u32, 0.5).is_ok());
         assert!(m.set_real(Vr::Q3 as u32, 0.1).is_ok());
         assert!(matches!(
@@ -1175,17 +1175,17 @@ mod tests {
 
     #[test]
     fn bad_parameters_fail_initialization_with_the_reason() {
-        let mut m = Model::new(Some(crate::tests::resources()));
+        let mut m = ModelInstance::new(Some(crate::tests::resources()));
         m.set_integer(Vr::Gains as u32, 7).unwrap();
         let e = m.exit_initialization(0.0).unwrap_err();
         assert!(e.to_string().contains("received 7"), "{e}");
-        let mut m = Model::new(Some(crate::tests::resources()));
+        let mut m = ModelInstance::new(Some(crate::tests::resources()));
         m.set_real(Vr::ControlPeriod as u32, -1.0).unwrap();
         assert!(m.exit_initialization(0.0).is_err());
         assert!(!m.initialized());
     }
 
-    fn tau(m: &mut Model) -> Vec<f64> {
+    fn tau(m: &mut ModelInstance) -> Vec<f64> {
         (0..7)
             .map(|i| m.get_real(Vr::Tau1 as u32 + i).unwrap())
             .collect()
@@ -1205,7 +1205,7 @@ mod tests {
         assert!(m.get_real(Vr::ToolPosition3 as u32).unwrap() > 0.1);
         assert!(m.get_real(Vr::W as u32).unwrap() > 0.0);
         // Non-finite inputs at the end of initialization are refused with the reason.
-        let mut bad = Model::new(Some(crate::tests::resources()));
+        let mut bad = ModelInstance::new(Some(crate::tests::resources()));
         bad.set_real(Vr::Q2 as u32, f64::NAN).unwrap();
         let e = bad.exit_initialization(0.0).unwrap_err().to_string();
         assert!(e.contains("inputs at the end of initialization"), "{e}");
@@ -1213,7 +1213,7 @@ mod tests {
 
     #[test]
     fn the_urdf_parameter_is_resolved_against_the_resources() {
-        let mut m = Model::new(Some(crate::tests::resources()));
+        let mut m = ModelInstance::new(Some(crate::tests::resources()));
         assert_eq!(m.get_string(Vr::Urdf as u32), Ok("panda.urdf"));
         assert_eq!(
             m.urdf_path().unwrap(),
@@ -1224,7 +1224,7 @@ mod tests {
         assert!(e.contains("missing.urdf"), "{e}");
         // Issue 9, item 10: without resources the shipped urdf is the built-in copy...
         for resources in [None, Some(PathBuf::from("/nonexistent/resources"))] {
-            let mut m = Model::new(resources);
+            let mut m = ModelInstance::new(resources);
             m.exit_initialization(0.0).unwrap();
             assert_eq!(tau(&mut m), {
                 let mut r = ready();
@@ -1232,7 +1232,7 @@ mod tests {
             });
         }
         // ...but another relative urdf needs them.
-        let mut m = Model::new(None);
+        let mut m = ModelInstance::new(None);
         m.set_string(Vr::Urdf as u32, "other.urdf").unwrap();
         let e = m.exit_initialization(0.0).unwrap_err().to_string();
         assert!(e.contains("resources directory"), "{e}");
@@ -1250,7 +1250,7 @@ mod tests {
     #[test]
     fn custom_gains_act_and_bad_ones_are_refused() {
         let run = |gains: i32, kp1: f64| {
-            let mut m = Model::new(Some(crate::tests::resources()));
+            let mut m = ModelInstance::new(Some(crate::tests::resources()));
             m.set_integer(Vr::Gains as u32, gains).unwrap();
             m.set_real(Vr::Stiffness1 as u32, kp1).unwrap();
             m.exit_initialization(0.0)?;
@@ -1364,7 +1364,7 @@ mod tests {
 
     /// A snapshot after 20 steps as JSON, `edit` applied, restored into `m`.
     fn restore_edited(
-        m: &mut Model,
+        m: &mut ModelInstance,
         edit: impl FnOnce(&mut serde_json::Value),
     ) -> Result<(), ModelError> {
         let mut v = m.snapshot().to_value().unwrap();
@@ -1465,7 +1465,7 @@ mod tests {
         let snap = m.snapshot();
         let json = snap.to_json().unwrap();
         assert_eq!(ModelSnapshot::from_json(&json).unwrap(), snap);
-        let run = |m: &mut Model| {
+        let run = |m: &mut ModelInstance| {
             for k in 20..40 {
                 m.do_step(k as f64 * 0.001, 0.001).unwrap();
             }
@@ -1474,7 +1474,7 @@ mod tests {
         let reference = run(&mut m);
         m.restore(&snap).unwrap();
         assert_eq!(run(&mut m), reference);
-        let mut fresh = Model::new(Some(crate::tests::resources()));
+        let mut fresh = ModelInstance::new(Some(crate::tests::resources()));
         fresh
             .restore(&ModelSnapshot::from_json(&json).unwrap())
             .unwrap();

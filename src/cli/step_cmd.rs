@@ -138,6 +138,20 @@ pub struct SimulateArgs {
 /// A ready pose of the Panda with the tool pointing down, 0.2 m above the table at x ≈ 0.5 m.
 pub const READY: [f64; 7] = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
 
+/// The first 100 ms of one impact from its first contact force: what the summary reports of it.
+struct ImpactWindow {
+    /// Time of the first contact force [s].
+    start: f64,
+    /// Peak simulated contact force [N].
+    peak_force: f64,
+    /// Peak of the observer's contact force estimate along z [N].
+    peak_force_estimate: f64,
+    /// Peak |τ_i| [N·m].
+    peak_abs_tau: Vec<f64>,
+    /// β at the first contact.
+    beta: f64,
+}
+
 /// Runs `preimpact simulate`.
 pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) {
@@ -193,7 +207,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     let mut track_sq = 0.0;
     // Per impact: from the first contact force for 100 ms, the peak force and peak |τ_i|.
     let mut impacts: Vec<serde_json::Value> = Vec::new();
-    let mut window: Option<(f64, f64, Vec<f64>, f64, f64)> = None;
+    let mut window: Option<ImpactWindow> = None;
     for k in 0..steps {
         let t = k as f64 * dt;
         let out = ctl.step(t, &sim.q, &sim.dq, &targets)?;
@@ -218,19 +232,24 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         let force = sim.take_peak_force();
         peak_force = peak_force.max(force);
         if window.is_none() && force > 0.0 {
-            window = Some((t, 0.0, vec![0.0; n], beta, 0.0));
+            window = Some(ImpactWindow {
+                start: t,
+                peak_force: 0.0,
+                peak_force_estimate: 0.0,
+                peak_abs_tau: vec![0.0; n],
+                beta,
+            });
         }
-        if let Some((t0, f, tp, b, fe)) = window.as_mut() {
-            *f = f.max(force);
-            *fe = fe.max(fhat[2]);
-            for i in 0..n {
-                tp[i] = tp[i].max(tau[i].abs());
+        if let Some(w) = window.as_mut() {
+            w.peak_force = w.peak_force.max(force);
+            w.peak_force_estimate = w.peak_force_estimate.max(fhat[2]);
+            for (p, t) in w.peak_abs_tau.iter_mut().zip(&tau) {
+                *p = p.max(t.abs());
             }
-            if t - *t0 >= 0.1 {
-                impacts.push(
-                    json!({"t": *t0, "peak_force": *f, "peak_force_estimate": *fe,
-                        "peak_abs_tau": tp.clone(), "beta": *b}),
-                );
+            if t - w.start >= 0.1 {
+                impacts.push(json!({"t": w.start, "peak_force": w.peak_force,
+                    "peak_force_estimate": w.peak_force_estimate,
+                    "peak_abs_tau": w.peak_abs_tau.clone(), "beta": w.beta}));
                 window = None;
             }
         }
@@ -248,8 +267,8 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     let d = &ctl.output().diagnostics;
     let summary = json!({
         "steps": steps,
-        "impacts_with_contact": d.impacts.0,
-        "impacts_missed": d.impacts.1,
+        "impacts_with_contact": d.impacts.contacts,
+        "impacts_missed": d.impacts.missed,
         "peak_abs_tau": peak_tau,
         "peak_contact_force": peak_force,
         "tracking_rms": (track_sq / steps.max(1) as f64).sqrt(),

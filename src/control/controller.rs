@@ -13,7 +13,7 @@ use crate::impact::{
     approach_speed_for_impulse, compute_contact_terms, impact_measure, normal_effective_mass,
     ContactWorkspace, MeasureStatus, MeasureWorkspace,
 };
-use crate::plan::{ImpactRequest, Phase, Planner, ToolState};
+use crate::plan::{ImpactCounts, ImpactRequest, Phase, Planner, ToolState};
 use crate::tasks::{
     impact_load, pose_error, velocity_bounds_into, write_clik_rows, write_damping_rows,
     write_impact_load_rows, write_impact_measure_rows, write_midrange_rows, ClikTerms,
@@ -69,8 +69,8 @@ pub struct ControllerState {
     pub dq_star: Vec<f64>,
     /// The last torque command [N·m] (the rate limiter's anchor).
     pub tau: Vec<f64>,
-    /// β ramp: value at the ramp's start, target, and start time.
-    pub beta_ramp: (f64, f64, f64),
+    /// The β ramp of level 2.
+    pub beta_ramp: BetaRamp,
     /// The last `Targets::impact_request` seen.
     pub last_request: u64,
     /// Index of the next scheduled impact of the scenario.
@@ -135,7 +135,7 @@ pub struct Diagnostics {
     /// Whether q* was reset to q this step.
     pub resynced: bool,
     /// Impacts with contact and impacts missed so far.
-    pub impacts: (u32, u32),
+    pub impacts: ImpactCounts,
 }
 
 /// τ and diagnostics of one step.
@@ -172,6 +172,48 @@ pub struct Controller {
     upper: Vec<f64>,
     state: ControllerState,
     out: StepOutput,
+}
+
+/// The weight β of level 2's impact task over time: a smoothstep from `from` at `start` to
+/// `to`, so that switching the pre-configuration on or off makes no torque jump. Serialised as
+/// the triple `[from, to, start]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(from = "(f64, f64, f64)", into = "(f64, f64, f64)")]
+pub struct BetaRamp {
+    /// β at the ramp's start.
+    pub from: f64,
+    /// β the ramp moves to.
+    pub to: f64,
+    /// Time the ramp started [s].
+    pub start: f64,
+}
+
+impl BetaRamp {
+    /// A ramp that stands at `beta` from `t` on.
+    pub fn hold(beta: f64, t: f64) -> Self {
+        Self {
+            from: beta,
+            to: beta,
+            start: t,
+        }
+    }
+
+    /// β at time `t` for a ramp lasting `ramp_time` [s].
+    pub fn at(&self, t: f64, ramp_time: f64) -> f64 {
+        self.from + (self.to - self.from) * smoothstep((t - self.start) / ramp_time)
+    }
+}
+
+impl From<(f64, f64, f64)> for BetaRamp {
+    fn from((from, to, start): (f64, f64, f64)) -> Self {
+        Self { from, to, start }
+    }
+}
+
+impl From<BetaRamp> for (f64, f64, f64) {
+    fn from(r: BetaRamp) -> Self {
+        (r.from, r.to, r.start)
+    }
 }
 
 fn smoothstep(x: f64) -> f64 {
@@ -228,7 +270,7 @@ impl Controller {
             q_star: vec![0.0; n],
             dq_star: vec![0.0; n],
             tau: vec![0.0; n],
-            beta_ramp: (0.0, 0.0, 0.0),
+            beta_ramp: BetaRamp::default(),
             last_request: 0,
             next_scheduled: 0,
             w_ref: 0.0,
@@ -260,7 +302,7 @@ impl Controller {
                 hqp_status: vec![LevelStatus::Optimal; 2],
                 torque_limited: false,
                 resynced: false,
-                impacts: (0, 0),
+                impacts: ImpactCounts::default(),
             },
         };
         Ok(Controller {
@@ -346,7 +388,11 @@ impl Controller {
             )));
         }
         state.observer.validate(n)?;
-        let (b0, b1, bt) = state.beta_ramp;
+        let BetaRamp {
+            from: b0,
+            to: b1,
+            start: bt,
+        } = state.beta_ramp;
         let scalars = [
             state.t,
             b0,
@@ -570,12 +616,14 @@ impl Controller {
         let want = if active { pc.beta } else { 0.0 };
         if first {
             // First step: start at the requested weight (there is no earlier torque to jump from).
-            st.beta_ramp = (want, want, t);
+            st.beta_ramp = BetaRamp::hold(want, t);
         }
-        let (from, to, start) = st.beta_ramp;
-        let beta_now = from + (to - from) * smoothstep((t - start) / pc.ramp_time);
-        if want != to {
-            st.beta_ramp = (beta_now, want, t);
+        if want != st.beta_ramp.to {
+            st.beta_ramp = BetaRamp {
+                from: st.beta_ramp.at(t, pc.ramp_time),
+                to: want,
+                start: t,
+            };
             if want > 0.0 {
                 // Switching on: the measure is normalised by its value now (taken below), so β
                 // weighs a relative improvement whatever pose the controller started in.
@@ -583,8 +631,7 @@ impl Controller {
                 st.load_ref = 0.0;
             }
         }
-        let (from, to, start) = st.beta_ramp;
-        let beta = from + (to - from) * smoothstep((t - start) / pc.ramp_time);
+        let beta = st.beta_ramp.at(t, pc.ramp_time);
 
         // Model terms at q*: M, J, w and ∇w (eq. 12) for the HQP.
         compute_mass_and_gravity(&self.model, &mut self.data, &st.q_star)?;
@@ -825,6 +872,6 @@ fn contact_frame(model: &mut Model, mounted: usize, offset: [f64; 3]) -> Result<
     Ok(model.frames.len() - 1)
 }
 
-fn planner_counts(p: &Option<Planner>) -> (u32, u32) {
-    p.as_ref().map_or((0, 0), Planner::counts)
+fn planner_counts(p: &Option<Planner>) -> ImpactCounts {
+    p.as_ref().map_or(ImpactCounts::default(), Planner::counts)
 }

@@ -7,7 +7,7 @@ mod impedance;
 mod observer;
 mod scenario;
 
-pub use controller::{Controller, ControllerState, Diagnostics, StepOutput, Targets};
+pub use controller::{BetaRamp, Controller, ControllerState, Diagnostics, StepOutput, Targets};
 pub use impedance::{
     DampingDiscretization, ImpedanceGains, ImplicitDampingWorkspace, TorqueLimiter,
 };

@@ -1,6 +1,6 @@
 //! The reference path: eq. 1 taken literally, one Clarabel QP per level.
 
-use super::problem::{Constraints, HqpProblem};
+use super::problem::{Constraints, HqpProblem, HqpStructure};
 use super::settings::HqpSettings;
 use super::solution::{Carried, HqpSolution, LevelStatus};
 use crate::{check, Error};
@@ -43,7 +43,8 @@ pub struct ClarabelHqp {
     me: usize,
     settings: HqpSettings,
     levels: Vec<LevelSolver>,
-    lv: Option<LevelSolver>,
+    /// The least-violation QP (phase 1), when there are general or equality rows.
+    phase1: Option<LevelSolver>,
     solution: HqpSolution,
     carried: Carried,
     chi: DVector<f64>,
@@ -155,8 +156,12 @@ impl ClarabelHqp {
     pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
         settings.validate()?;
         problem.validate_sizes()?;
-        let (level_rows, mc, me) = problem.structure();
-        let n = problem.n;
+        let HqpStructure {
+            n,
+            level_rows,
+            general_rows: mc,
+            equality_rows: me,
+        } = problem.structure();
         let cs = clarabel_settings()?;
         let m_ineq = 2 * n + 2 * mc;
         let p_cols: Vec<Vec<usize>> = (0..n).map(|j| (0..=j).collect()).collect();
@@ -181,7 +186,7 @@ impl ClarabelHqp {
             )?);
             m_eq += rows + 1;
         }
-        let lv = if mc + me > 0 {
+        let phase1 = if mc + me > 0 {
             let nv = n + mc;
             let p_cols: Vec<Vec<usize>> = (0..nv)
                 .map(|j| if j < n { (0..=j).collect() } else { vec![j] })
@@ -207,7 +212,7 @@ impl ClarabelHqp {
             me,
             settings,
             levels,
-            lv,
+            phase1,
             solution: HqpSolution::new(n, level_rows.len()),
             carried: Carried::new(problem),
             chi: DVector::zeros(n),
@@ -399,7 +404,7 @@ impl ClarabelHqp {
     /// The least-violation QP; sets the relaxation from its solution. `Ok(false)` if it failed.
     fn least_violation(&mut self, problem: &HqpProblem) -> Result<bool, Error> {
         let (n, mc) = (self.n, self.mc);
-        let Some(lv) = self.lv.as_mut() else {
+        let Some(p1) = self.phase1.as_mut() else {
             return Ok(false);
         };
         let c = &problem.constraints;
@@ -410,48 +415,48 @@ impl ClarabelHqp {
         for j in 0..n + mc {
             if j < n {
                 for i in 0..=j {
-                    lv.p[idx] = ete[(i, j)];
+                    p1.p[idx] = ete[(i, j)];
                     idx += 1;
                 }
             } else {
-                lv.p[idx] = 1.0;
+                p1.p[idx] = 1.0;
                 idx += 1;
             }
         }
         let q = -(ebar.transpose() * &fbar);
-        lv.q[..n].copy_from_slice(q.as_slice());
-        lv.q[n..].fill(0.0);
+        p1.q[..n].copy_from_slice(q.as_slice());
+        p1.q[n..].fill(0.0);
         let mut idx = 0;
         for col in 0..n + mc {
             if col < n {
-                lv.a[idx] = if c.upper[col].is_finite() { 1.0 } else { 0.0 };
-                lv.a[idx + 1] = if c.lower[col].is_finite() { -1.0 } else { 0.0 };
+                p1.a[idx] = if c.upper[col].is_finite() { 1.0 } else { 0.0 };
+                p1.a[idx + 1] = if c.lower[col].is_finite() { -1.0 } else { 0.0 };
                 idx += 2;
                 for j in 0..mc {
                     let up = c.c_upper[j].is_finite();
                     let lo = c.c_lower[j].is_finite();
-                    lv.a[idx + j] = if up { cbar[(j, col)] } else { 0.0 };
-                    lv.a[idx + mc + j] = if lo { -cbar[(j, col)] } else { 0.0 };
+                    p1.a[idx + j] = if up { cbar[(j, col)] } else { 0.0 };
+                    p1.a[idx + mc + j] = if lo { -cbar[(j, col)] } else { 0.0 };
                 }
                 idx += 2 * mc;
             } else {
                 let j = col - n;
-                lv.a[idx] = if c.c_upper[j].is_finite() { -1.0 } else { 0.0 };
-                lv.a[idx + 1] = if c.c_lower[j].is_finite() { -1.0 } else { 0.0 };
+                p1.a[idx] = if c.c_upper[j].is_finite() { -1.0 } else { 0.0 };
+                p1.a[idx + 1] = if c.c_lower[j].is_finite() { -1.0 } else { 0.0 };
                 idx += 2;
             }
         }
         let or_one = |v: f64| if v.is_finite() { v } else { 1.0 };
         for i in 0..n {
-            lv.b[i] = or_one(c.upper[i]);
-            lv.b[n + i] = or_one(-c.lower[i]);
+            p1.b[i] = or_one(c.upper[i]);
+            p1.b[n + i] = or_one(-c.lower[i]);
         }
         for (j, s) in cscale.iter().enumerate() {
-            lv.b[2 * n + j] = or_one(c.c_upper[j] / s);
-            lv.b[2 * n + mc + j] = or_one(-c.c_lower[j] / s);
+            p1.b[2 * n + j] = or_one(c.c_upper[j] / s);
+            p1.b[2 * n + mc + j] = or_one(-c.c_lower[j] / s);
         }
-        lv.solve()?;
-        let sol = &lv.solver.solution;
+        p1.solve()?;
+        let sol = &p1.solver.solution;
         if map_status(sol.status) != LevelStatus::Optimal {
             return Ok(false);
         }

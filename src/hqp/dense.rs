@@ -4,7 +4,7 @@
 use super::active_set::{frobenius, ActiveSet, HtFactor, QpOutcome, QpView, Tolerances};
 use super::linalg::{apply_q, apply_qt, dot, matmul, matvec, matvec_t, norm, qr, solve_upper_t};
 use super::nullspace::NullSpace;
-use super::problem::{Constraints, HqpProblem};
+use super::problem::{Constraints, HqpProblem, HqpStructure};
 use super::settings::HqpSettings;
 use super::solution::{Carried, HqpSolution, LevelStatus};
 use crate::{check, Error};
@@ -44,11 +44,12 @@ pub struct DenseHqp {
     nr_max: usize,
     solution: HqpSolution,
     carried: Carried,
-    /// Normalised general rows (mc × n), their norms and the effective normalised bounds.
+    /// Normalised general rows C̄ (mc × n), their norms, and the effective normalised bounds
+    /// of `C̄ χ`.
     cbar: Vec<f64>,
     cnorm: Vec<f64>,
-    clo: Vec<f64>,
-    chi_up: Vec<f64>,
+    c_lower_bar: Vec<f64>,
+    c_upper_bar: Vec<f64>,
     /// Normalised equality rows (me × n), norms, effective normalised right-hand side.
     ebar: Vec<f64>,
     enorm: Vec<f64>,
@@ -80,8 +81,12 @@ impl DenseHqp {
     pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
         settings.validate()?;
         problem.validate_sizes()?;
-        let (level_rows, mc, me) = problem.structure();
-        let n = problem.n;
+        let HqpStructure {
+            n,
+            level_rows,
+            general_rows: mc,
+            equality_rows: me,
+        } = problem.structure();
         let phase1 = mc > 0 || me > 0;
         let nv_max = if phase1 { n + mc } else { n };
         let mh_max = level_rows
@@ -104,8 +109,8 @@ impl DenseHqp {
             level_rows,
             cbar: vec![0.0; mc * n],
             cnorm: vec![0.0; mc],
-            clo: vec![0.0; mc],
-            chi_up: vec![0.0; mc],
+            c_lower_bar: vec![0.0; mc],
+            c_upper_bar: vec![0.0; mc],
             ebar: vec![0.0; me * n],
             enorm: vec![0.0; me],
             fbar: vec![0.0; me],
@@ -251,8 +256,8 @@ impl DenseHqp {
             } else {
                 1.0
             };
-            self.clo[j] = c.c_lower[j] * s;
-            self.chi_up[j] = c.c_upper[j] * s;
+            self.c_lower_bar[j] = c.c_lower[j] * s;
+            self.c_upper_bar[j] = c.c_upper[j] * s;
         }
         normalise_rows(c.e.as_slice(), me, n, &mut self.ebar, &mut self.enorm);
         for i in 0..me {
@@ -276,7 +281,7 @@ impl DenseHqp {
         matvec(&self.cbar, mc, mc, n, chi, &mut self.tmp_m);
         for j in 0..mc {
             let s = self.tmp_m[j];
-            v = v.max(self.clo[j] - s).max(s - self.chi_up[j]);
+            v = v.max(self.c_lower_bar[j] - s).max(s - self.c_upper_bar[j]);
         }
         v
     }
@@ -379,11 +384,13 @@ impl DenseHqp {
             self.rows[up + (n + j) * ldr] = -1.0;
             self.rows[dn + (n + j) * ldr] = 1.0;
             self.lo[up] = f64::NEG_INFINITY;
-            self.hi[up] = self.chi_up[j];
-            self.lo[dn] = self.clo[j];
+            self.hi[up] = self.c_upper_bar[j];
+            self.lo[dn] = self.c_lower_bar[j];
             self.hi[dn] = f64::INFINITY;
             let s = self.tmp_m[j];
-            self.zvec[n + j] = 0.0_f64.max(s - self.chi_up[j]).max(self.clo[j] - s);
+            self.zvec[n + j] = 0.0_f64
+                .max(s - self.c_upper_bar[j])
+                .max(self.c_lower_bar[j] - s);
         }
         self.zvec[..n].copy_from_slice(&self.chi0);
         let qp = QpView {
@@ -417,8 +424,8 @@ impl DenseHqp {
         matvec(&self.cbar, mc, mc, n, &self.chi0, &mut self.tmp_m);
         for j in 0..mc {
             let s = self.tmp_m[j];
-            self.clo[j] = self.clo[j].min(s);
-            self.chi_up[j] = self.chi_up[j].max(s);
+            self.c_lower_bar[j] = self.c_lower_bar[j].min(s);
+            self.c_upper_bar[j] = self.c_upper_bar[j].max(s);
         }
     }
 
@@ -438,8 +445,8 @@ impl DenseHqp {
             } else {
                 1.0
             };
-            self.carried.c_lower[j] = self.clo[j] * s;
-            self.carried.c_upper[j] = self.chi_up[j] * s;
+            self.carried.c_lower[j] = self.c_lower_bar[j] * s;
+            self.carried.c_upper[j] = self.c_upper_bar[j] * s;
         }
     }
 
@@ -527,8 +534,8 @@ impl DenseHqp {
                 );
                 matvec(&self.cbar, mc, mc, n, &self.chi0, &mut self.tmp_m);
                 for j in 0..mc {
-                    self.lo[n + j] = self.clo[j] - self.tmp_m[j];
-                    self.hi[n + j] = self.chi_up[j] - self.tmp_m[j];
+                    self.lo[n + j] = self.c_lower_bar[j] - self.tmp_m[j];
+                    self.hi[n + j] = self.c_upper_bar[j] - self.tmp_m[j];
                 }
             }
             self.zvec[..r].fill(0.0);

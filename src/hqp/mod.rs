@@ -61,6 +61,6 @@ mod solution;
 
 pub use clarabel::ClarabelHqp;
 pub use dense::DenseHqp;
-pub use problem::{Constraints, HqpProblem, Level};
+pub use problem::{Constraints, HqpProblem, HqpStructure, Level};
 pub use settings::HqpSettings;
 pub use solution::{HqpSolution, LevelStatus};

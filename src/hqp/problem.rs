@@ -38,6 +38,19 @@ pub struct Constraints {
     pub f: DVector<f64>,
 }
 
+/// The sizes a solver is built for: a problem with other sizes is refused.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HqpStructure {
+    /// Number of variables.
+    pub n: usize,
+    /// Rows of each level's `A_k`, highest priority first.
+    pub level_rows: Vec<usize>,
+    /// Rows of the general constraints `C`.
+    pub general_rows: usize,
+    /// Rows of the equalities `E`.
+    pub equality_rows: usize,
+}
+
 /// A strict hierarchical QP over `χ ∈ ℝⁿ`: `levels[0]` has the highest priority.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HqpProblem {
@@ -92,12 +105,13 @@ impl HqpProblem {
     }
 
     /// Rows per level, general rows and equality rows: the structure a solver is built for.
-    pub fn structure(&self) -> (Vec<usize>, usize, usize) {
-        (
-            self.levels.iter().map(|l| l.a.nrows()).collect(),
-            self.constraints.c.nrows(),
-            self.constraints.e.nrows(),
-        )
+    pub fn structure(&self) -> HqpStructure {
+        HqpStructure {
+            n: self.n,
+            level_rows: self.levels.iter().map(|l| l.a.nrows()).collect(),
+            general_rows: self.constraints.c.nrows(),
+            equality_rows: self.constraints.e.nrows(),
+        }
     }
 
     /// `Err` unless every size is consistent with `n`: what [`HqpProblem::validate`] checks first.

@@ -8,6 +8,6 @@ mod sequence;
 
 pub use quintic::{Quintic, Segment};
 pub use sequence::{
-    approach_ramp, ContactDetection, ImpactRequest, Phase, Planner, PlannerSettings, Reference,
-    ToolState,
+    approach_ramp, ContactDetection, ImpactCounts, ImpactRequest, Phase, Planner, PlannerSettings,
+    Reference, ToolState,
 };

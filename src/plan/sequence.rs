@@ -148,6 +148,22 @@ pub enum Phase {
     Retreat = 5,
 }
 
+/// How the impacts of a planner ended so far. Serialised as the pair `[contacts, missed]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(into = "(u32, u32)")]
+pub struct ImpactCounts {
+    /// Impacts with detected contact.
+    pub contacts: u32,
+    /// Impacts that overshot the surface without contact.
+    pub missed: u32,
+}
+
+impl From<ImpactCounts> for (u32, u32) {
+    fn from(c: ImpactCounts) -> Self {
+        (c.contacts, c.missed)
+    }
+}
+
 /// The measured tool state the planner watches for contact.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ToolState {
@@ -248,8 +264,11 @@ impl Planner {
     }
 
     /// Impacts with detected contact, and impacts that overshot without contact, so far.
-    pub fn counts(&self) -> (u32, u32) {
-        (self.contacts, self.missed)
+    pub fn counts(&self) -> ImpactCounts {
+        ImpactCounts {
+            contacts: self.contacts,
+            missed: self.missed,
+        }
     }
 
     /// Queues a request; it starts now if the planner holds, else when the current one ends (a

@@ -315,7 +315,8 @@ pub fn degenerate_problem(rng: &mut Rng, kind: usize) -> HqpProblem {
 
 /// The same problem with other level sizes (rows taken from the front).
 pub fn with_level_rows(p: HqpProblem, rows: &[usize]) -> HqpProblem {
-    let (_, mc, me) = p.structure();
+    let s = p.structure();
+    let (mc, me) = (s.general_rows, s.equality_rows);
     let mut q = HqpProblem::new(p.n, rows, mc, me).expect("structure");
     for (k, l) in q.levels.iter_mut().enumerate() {
         let m = rows[k];

@@ -3,7 +3,7 @@
 use super::problem::{Constraints, HqpProblem, HqpStructure};
 use super::settings::HqpSettings;
 use super::solution::{Carried, HqpSolution, LevelStatus};
-use crate::{check, Error};
+use crate::Error;
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
@@ -37,10 +37,7 @@ const MAX_ITER: u32 = 200;
 /// dense path's phase 1, `min Σ dist(rowᵢ)²` over the box) gives the relaxation on which all
 /// levels are re-solved, reporting `Infeasible`. Not allocation-free.
 pub struct ClarabelHqp {
-    n: usize,
-    level_rows: Vec<usize>,
-    mc: usize,
-    me: usize,
+    structure: HqpStructure,
     settings: HqpSettings,
     levels: Vec<LevelSolver>,
     /// The least-violation QP (phase 1), when there are general or equality rows.
@@ -156,18 +153,20 @@ impl ClarabelHqp {
     pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
         settings.validate()?;
         problem.validate_sizes()?;
+        let structure = problem.structure();
         let HqpStructure {
             n,
-            level_rows,
             general_rows: mc,
             equality_rows: me,
-        } = problem.structure();
+            ..
+        } = structure;
+        let level_rows = &structure.level_rows;
         let cs = clarabel_settings()?;
         let m_ineq = 2 * n + 2 * mc;
         let p_cols: Vec<Vec<usize>> = (0..n).map(|j| (0..=j).collect()).collect();
         let mut levels = Vec::with_capacity(level_rows.len());
         let mut m_eq = me;
-        for &rows in &level_rows {
+        for &rows in level_rows {
             let a_cols: Vec<Vec<usize>> = (0..n)
                 .map(|j| {
                     let mut c: Vec<usize> = (0..m_eq).collect();
@@ -207,28 +206,19 @@ impl ClarabelHqp {
             None
         };
         Ok(Self {
-            n,
-            mc,
-            me,
             settings,
             levels,
             phase1,
             solution: HqpSolution::new(n, level_rows.len()),
             carried: Carried::new(problem),
             chi: DVector::zeros(n),
-            level_rows,
+            structure,
         })
     }
 
     /// Solves every level of `problem` (same structure as at construction).
     pub fn solve(&mut self, problem: &HqpProblem) -> Result<&HqpSolution, Error> {
-        check::size("HQP variables", problem.n, self.n)?;
-        check::size("HQP levels", problem.levels.len(), self.level_rows.len())?;
-        for (l, &m) in problem.levels.iter().zip(&self.level_rows) {
-            check::size("HQP level rows", l.a.nrows(), m)?;
-        }
-        check::size("HQP general rows", problem.constraints.c.nrows(), self.mc)?;
-        check::size("HQP equality rows", problem.constraints.e.nrows(), self.me)?;
+        self.structure.check(problem)?;
         problem.validate()?;
         let c = &problem.constraints;
         self.carried.relaxed = false;
@@ -240,7 +230,7 @@ impl ClarabelHqp {
             *x = 0.0_f64.max(l).min(u);
         }
         let mut k = 0;
-        while k < self.level_rows.len() {
+        while k < self.structure.level_rows.len() {
             let status = self.level(problem, k)?;
             if k == 0 && status == LevelStatus::Infeasible && !self.carried.relaxed {
                 let primal = matches!(
@@ -298,7 +288,7 @@ impl ClarabelHqp {
     /// Level k as one Clarabel QP from the current carried data; moves `self.chi` to its
     /// solution when it has one.
     fn level(&mut self, problem: &HqpProblem, k: usize) -> Result<LevelStatus, Error> {
-        let n = self.n;
+        let (n, mc) = (self.structure.n, self.structure.general_rows);
         let level = &problem.levels[k];
         let c = &problem.constraints;
         let cr = &self.carried;
@@ -337,19 +327,19 @@ impl ClarabelHqp {
             ls.a[idx] = if c.upper[col].is_finite() { 1.0 } else { 0.0 };
             ls.a[idx + 1] = if c.lower[col].is_finite() { -1.0 } else { 0.0 };
             idx += 2;
-            for j in 0..self.mc {
+            for j in 0..mc {
                 ls.a[idx + j] = if cr.c_upper[j].is_finite() {
                     c.c[(j, col)]
                 } else {
                     0.0
                 };
-                ls.a[idx + self.mc + j] = if cr.c_lower[j].is_finite() {
+                ls.a[idx + mc + j] = if cr.c_lower[j].is_finite() {
                     -c.c[(j, col)]
                 } else {
                     0.0
                 };
             }
-            idx += 2 * self.mc;
+            idx += 2 * mc;
         }
         let mut r = 0;
         for i in 0..c.e.nrows() {
@@ -376,9 +366,9 @@ impl ClarabelHqp {
             ls.b[m_eq + i] = or_one(c.upper[i]);
             ls.b[m_eq + n + i] = or_one(-c.lower[i]);
         }
-        for j in 0..self.mc {
+        for j in 0..mc {
             ls.b[m_eq + 2 * n + j] = or_one(cr.c_upper[j]);
-            ls.b[m_eq + 2 * n + self.mc + j] = or_one(-cr.c_lower[j]);
+            ls.b[m_eq + 2 * n + mc + j] = or_one(-cr.c_lower[j]);
         }
         // ℓ_⊥: the linear term's part outside the row space of A_k, judged against the
         // gradient's scale at the level's start (as the dense path does).
@@ -403,7 +393,7 @@ impl ClarabelHqp {
 
     /// The least-violation QP; sets the relaxation from its solution. `Ok(false)` if it failed.
     fn least_violation(&mut self, problem: &HqpProblem) -> Result<bool, Error> {
-        let (n, mc) = (self.n, self.mc);
+        let (n, mc) = (self.structure.n, self.structure.general_rows);
         let Some(p1) = self.phase1.as_mut() else {
             return Ok(false);
         };

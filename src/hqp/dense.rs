@@ -7,7 +7,7 @@ use super::nullspace::NullSpace;
 use super::problem::{Constraints, HqpProblem, HqpStructure};
 use super::settings::HqpSettings;
 use super::solution::{Carried, HqpSolution, LevelStatus};
-use crate::{check, Error};
+use crate::Error;
 use nalgebra::{DMatrix, DVector};
 
 /// Dense strict-HQP solver (eq. 1) by the null-space cascade; see the [module docs](super).
@@ -36,10 +36,7 @@ use nalgebra::{DMatrix, DVector};
 #[derive(Clone, Debug)]
 pub struct DenseHqp {
     settings: HqpSettings,
-    n: usize,
-    level_rows: Vec<usize>,
-    mc: usize,
-    me: usize,
+    structure: HqpStructure,
     mh_max: usize,
     nr_max: usize,
     solution: HqpSolution,
@@ -81,12 +78,14 @@ impl DenseHqp {
     pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
         settings.validate()?;
         problem.validate_sizes()?;
+        let structure = problem.structure();
         let HqpStructure {
             n,
-            level_rows,
             general_rows: mc,
             equality_rows: me,
-        } = problem.structure();
+            ..
+        } = structure;
+        let level_rows = &structure.level_rows;
         let phase1 = mc > 0 || me > 0;
         let nv_max = if phase1 { n + mc } else { n };
         let mh_max = level_rows
@@ -99,14 +98,11 @@ impl DenseHqp {
         let k = level_rows.len();
         Ok(Self {
             settings,
-            n,
-            mc,
-            me,
             mh_max,
             nr_max,
             solution: HqpSolution::new(n, k),
             carried: Carried::new(problem),
-            level_rows,
+            structure,
             cbar: vec![0.0; mc * n],
             cnorm: vec![0.0; mc],
             c_lower_bar: vec![0.0; mc],
@@ -138,7 +134,7 @@ impl DenseHqp {
     /// [`DenseHqp::new`]. Bad input (sizes, non-finite data, crossed bounds) is an `Err`; every
     /// numerical outcome is in the solution's statuses, with a finite χ. Allocation-free.
     pub fn solve(&mut self, problem: &HqpProblem) -> Result<&HqpSolution, Error> {
-        self.check_structure(problem)?;
+        self.structure.check(problem)?;
         problem.validate()?;
         self.normalise(problem);
         self.solution.iterations.fill(0);
@@ -146,7 +142,7 @@ impl DenseHqp {
         self.carried.has_perp.fill(false);
         let (phase1, iters) = self.initial_point(problem);
         self.solution.iterations[0] = iters;
-        for k in 0..self.level_rows.len() {
+        for k in 0..self.structure.level_rows.len() {
             let status = self.level(problem, k);
             self.solution.status[k] = match (k, phase1, status) {
                 (0, Some(s), LevelStatus::Optimal) => s,
@@ -164,7 +160,7 @@ impl DenseHqp {
                 level.a.as_slice(),
                 m,
                 m,
-                self.n,
+                self.structure.n,
                 &self.chi0,
                 &mut self.tmp_m,
             );
@@ -190,8 +186,8 @@ impl DenseHqp {
     /// The row `ℓ_⊥ᵀ` (χ-space) if level `level` carried `ℓ_⊥ᵀχ = ℓ_⊥ᵀχ*_k` because its linear term
     /// is not in the row space of its `A` within the levels above; `None` otherwise.
     pub fn linear_equality(&self, level: usize) -> Option<&[f64]> {
-        (level < self.level_rows.len() && self.carried.has_perp[level]).then(|| {
-            let n = self.n;
+        (level < self.structure.level_rows.len() && self.carried.has_perp[level]).then(|| {
+            let n = self.structure.n;
             &self.carried.perp.as_slice()[level * n..(level + 1) * n]
         })
     }
@@ -225,15 +221,10 @@ impl DenseHqp {
         self.ns.r
     }
 
-    fn check_structure(&self, problem: &HqpProblem) -> Result<(), Error> {
-        check::size("HQP variables", problem.n, self.n)?;
-        check::size("HQP levels", problem.levels.len(), self.level_rows.len())?;
-        for (l, &m) in problem.levels.iter().zip(&self.level_rows) {
-            check::size("HQP level rows", l.a.nrows(), m)?;
-        }
-        check::size("HQP general rows", problem.constraints.c.nrows(), self.mc)?;
-        check::size("HQP equality rows", problem.constraints.e.nrows(), self.me)?;
-        Ok(())
+    /// Variables, general rows and equality rows of the structure it was built for.
+    fn sizes(&self) -> (usize, usize, usize) {
+        let s = &self.structure;
+        (s.n, s.general_rows, s.equality_rows)
     }
 
     fn tolerances(&self) -> Tolerances {
@@ -247,32 +238,24 @@ impl DenseHqp {
     /// Rows of C and E scaled to unit norm (zero rows stay zero), so that every violation and
     /// tolerance is a distance in χ-space.
     fn normalise(&mut self, problem: &HqpProblem) {
-        let (n, mc, me) = (self.n, self.mc, self.me);
+        let (n, mc, me) = self.sizes();
         let c = &problem.constraints;
         normalise_rows(c.c.as_slice(), mc, n, &mut self.cbar, &mut self.cnorm);
         for j in 0..mc {
-            let s = if self.cnorm[j] > 0.0 {
-                1.0 / self.cnorm[j]
-            } else {
-                1.0
-            };
+            let s = 1.0 / norm_or_one(self.cnorm[j]);
             self.c_lower_bar[j] = c.c_lower[j] * s;
             self.c_upper_bar[j] = c.c_upper[j] * s;
         }
         normalise_rows(c.e.as_slice(), me, n, &mut self.ebar, &mut self.enorm);
         for i in 0..me {
-            let s = if self.enorm[i] > 0.0 {
-                1.0 / self.enorm[i]
-            } else {
-                1.0
-            };
+            let s = 1.0 / norm_or_one(self.enorm[i]);
             self.fbar[i] = c.f[i] * s;
         }
     }
 
     /// Largest violation of the (normalised) equality and general rows at χ.
     fn max_violation(&mut self, chi: &[f64]) -> f64 {
-        let (n, mc, me) = (self.n, self.mc, self.me);
+        let (n, mc, me) = self.sizes();
         let mut v: f64 = 0.0;
         matvec(&self.ebar, me, me, n, chi, &mut self.tmp_m);
         for i in 0..me {
@@ -289,7 +272,7 @@ impl DenseHqp {
     /// Steps 1–2: χ₀ and Z for the equalities, then a feasible χ₀ (or the least-violation point
     /// and the relaxation). Returns a phase-1 failure status, if any, and its iterations.
     fn initial_point(&mut self, problem: &HqpProblem) -> (Option<LevelStatus>, usize) {
-        let (n, mc, me) = (self.n, self.mc, self.me);
+        let (n, mc, me) = self.sizes();
         let rank_tol = self.settings.rank_tolerance;
         self.ns.reset();
         self.chi0.fill(0.0);
@@ -349,7 +332,7 @@ impl DenseHqp {
     /// `c̄_j χ − t_j ≤ hi_j` and `c̄_j χ + t_j ≥ lo_j`, started from the clamped χ₀ (at the optimum
     /// `t_j` is row j's violation). Writes the χ part into χ₀.
     fn least_violation(&mut self, problem: &HqpProblem) -> (QpOutcome, usize) {
-        let (n, mc, me) = (self.n, self.mc, self.me);
+        let (n, mc, me) = self.sizes();
         let (ldh, ldr) = (self.mh_max, self.nr_max);
         let nv = n + mc;
         let mh = me + mc;
@@ -417,7 +400,7 @@ impl DenseHqp {
     /// Relaxes `f̄` and the violated general bounds to their values at χ₀ (the least-violation
     /// point), so that χ₀ satisfies the relaxed constraints exactly.
     fn relax(&mut self) {
-        let (n, mc, me) = (self.n, self.mc, self.me);
+        let (n, mc, me) = self.sizes();
         self.carried.relaxed = true;
         matvec(&self.ebar, me, me, n, &self.chi0, &mut self.tmp_m);
         self.fbar.copy_from_slice(&self.tmp_m[..me]);
@@ -431,20 +414,12 @@ impl DenseHqp {
 
     /// The relaxed bounds in the problem's units, for [`DenseHqp::effective_constraints`].
     fn export_relaxation(&mut self) {
-        for i in 0..self.me {
-            let s = if self.enorm[i] > 0.0 {
-                self.enorm[i]
-            } else {
-                1.0
-            };
+        for i in 0..self.structure.equality_rows {
+            let s = norm_or_one(self.enorm[i]);
             self.carried.f[i] = self.fbar[i] * s;
         }
-        for j in 0..self.mc {
-            let s = if self.cnorm[j] > 0.0 {
-                self.cnorm[j]
-            } else {
-                1.0
-            };
+        for j in 0..self.structure.general_rows {
+            let s = norm_or_one(self.cnorm[j]);
             self.carried.c_lower[j] = self.c_lower_bar[j] * s;
             self.carried.c_upper[j] = self.c_upper_bar[j] * s;
         }
@@ -453,7 +428,7 @@ impl DenseHqp {
     /// Step 3 for level k: solve its reduced QP from χ₀, move χ₀ to its optimum and carry the
     /// optimality equalities down by shrinking Z.
     fn level(&mut self, problem: &HqpProblem, k: usize) -> LevelStatus {
-        let (n, mc) = (self.n, self.mc);
+        let (n, mc, _) = self.sizes();
         let (ldh, ldr) = (self.mh_max, self.nr_max);
         let level = &problem.levels[k];
         let m = level.a.nrows();
@@ -615,6 +590,15 @@ fn normalise_rows(a: &[f64], m: usize, n: usize, out: &mut [f64], norms: &mut [f
         for j in 0..n {
             out[i + j * m] = a[i + j * m] * s;
         }
+    }
+}
+
+/// A row's norm, or 1 for a zero row (which normalisation leaves at zero, its bound as given).
+fn norm_or_one(norm: f64) -> f64 {
+    if norm > 0.0 {
+        norm
+    } else {
+        1.0
     }
 }
 

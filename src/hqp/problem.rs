@@ -51,6 +51,23 @@ pub struct HqpStructure {
     pub equality_rows: usize,
 }
 
+impl HqpStructure {
+    /// `Err(SizeMismatch)` unless `problem` has exactly this structure: the one check both
+    /// solvers run before a solve, as a solver built for one sparsity pattern refuses data of
+    /// another (Clarabel's `check_data_update_allowed`). Allocation-free.
+    pub fn check(&self, problem: &HqpProblem) -> Result<(), Error> {
+        check::size("HQP variables", problem.n, self.n)?;
+        check::size("HQP levels", problem.levels.len(), self.level_rows.len())?;
+        for (l, &m) in problem.levels.iter().zip(&self.level_rows) {
+            check::size("HQP level rows", l.a.nrows(), m)?;
+        }
+        let c = &problem.constraints;
+        check::size("HQP general rows", c.c.nrows(), self.general_rows)?;
+        check::size("HQP equality rows", c.e.nrows(), self.equality_rows)?;
+        Ok(())
+    }
+}
+
 /// A strict hierarchical QP over `χ ∈ ℝⁿ`: `levels[0]` has the highest priority.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HqpProblem {
@@ -72,16 +89,7 @@ impl HqpProblem {
         general_rows: usize,
         equality_rows: usize,
     ) -> Result<Self, Error> {
-        if n == 0 {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one variable".into(),
-            ));
-        }
-        if level_rows.is_empty() {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one level".into(),
-            ));
-        }
+        check_not_empty(n, level_rows.len())?;
         Ok(Self {
             n,
             levels: level_rows
@@ -118,16 +126,7 @@ impl HqpProblem {
     /// Allocation-free on success.
     pub fn validate_sizes(&self) -> Result<(), Error> {
         let n = self.n;
-        if n == 0 {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one variable".into(),
-            ));
-        }
-        if self.levels.is_empty() {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one level".into(),
-            ));
-        }
+        check_not_empty(n, self.levels.len())?;
         for (k, l) in self.levels.iter().enumerate() {
             if l.a.ncols() != n {
                 return Err(Error::InvalidProblem(format!(
@@ -187,6 +186,21 @@ impl HqpProblem {
         )?;
         Ok(())
     }
+}
+
+/// An HQP has at least one variable and one level.
+fn check_not_empty(n: usize, levels: usize) -> Result<(), Error> {
+    if n == 0 {
+        return Err(Error::InvalidProblem(
+            "an HQP needs at least one variable".into(),
+        ));
+    }
+    if levels == 0 {
+        return Err(Error::InvalidProblem(
+            "an HQP needs at least one level".into(),
+        ));
+    }
+    Ok(())
 }
 
 fn finite(what: &'static str, x: &[f64]) -> Result<(), Error> {

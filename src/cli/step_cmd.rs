@@ -3,8 +3,7 @@
 use super::args::{matrix_rows, parse_list, print_object};
 use clap::Args;
 use preimpact::control::{Controller, Scenario, Targets};
-use preimpact::sim::{RigidSim, SimSettings};
-use preimpact::Data;
+use preimpact::sim::{closed_loop, SimSettings};
 use serde_json::json;
 use std::io::Write;
 use std::path::PathBuf;
@@ -138,42 +137,19 @@ pub struct SimulateArgs {
 /// A ready pose of the Panda with the tool pointing down, 0.2 m above the table at x ≈ 0.5 m.
 pub const READY: [f64; 7] = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
 
-/// The first 100 ms of one impact from its first contact force: what the summary reports of it.
-struct ImpactWindow {
-    /// Time of the first contact force [s].
-    start: f64,
-    /// Peak simulated contact force [N].
-    peak_force: f64,
-    /// Peak of the observer's contact force estimate along z [N].
-    peak_force_estimate: f64,
-    /// Peak |τ_i| [N·m].
-    peak_abs_tau: Vec<f64>,
-    /// β at the first contact.
-    beta: f64,
-}
-
 /// Runs `preimpact simulate`.
 pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) {
         return Err(format!("--duration must be in (0, 3600] s, got {}", a.duration).into());
     }
     let scenario = Scenario::from_file(&a.scenario)?;
-    let dt = scenario.control_period;
-    let mut ctl = Controller::new(scenario.clone())?;
-    let model = ctl.model().clone();
-    let n = model.nv;
+    let mut ctl = Controller::new(scenario)?;
+    let n = ctl.model().nv;
     let q0 = match &a.q0 {
         Some(s) => parse_list("q0", s, n)?,
         None if n == 7 => READY.to_vec(),
         None => return Err("--q0 is required for a model that is not the 7-joint Panda".into()),
     };
-    // The payload hangs at the tool frame; the table touches the contact point.
-    let tool = model.frame_id(&scenario.tool_frame)?;
-    let contact = ctl.contact_frame();
-    let mut data = Data::new(&model);
-    if let Some(p) = &scenario.payload {
-        data.set_payload(&model, tool, preimpact::Payload::from(p))?;
-    }
     let settings = SimSettings {
         table: Some(preimpact::sim::Table {
             height: a.table_height,
@@ -181,7 +157,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         }),
         ..Default::default()
     };
-    let mut sim = RigidSim::new(model, data, contact, &q0, settings)?;
+    let mut sim = closed_loop::rig(&ctl, &q0, settings)?;
     let mut csv = match &a.csv {
         Some(p) => {
             let mut f = std::io::BufWriter::new(
@@ -200,83 +176,19 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
         None => None,
     };
-    let steps = (a.duration / dt).round() as usize;
-    let targets = Targets::default();
-    let mut peak_tau = vec![0.0f64; n];
-    let mut peak_force = 0.0f64;
-    let mut track_sq = 0.0;
-    // Per impact: from the first contact force for 100 ms, the peak force and peak |τ_i|.
-    let mut impacts: Vec<serde_json::Value> = Vec::new();
-    let mut window: Option<ImpactWindow> = None;
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        let out = ctl.step(t, &sim.q, &sim.dq, &targets)?;
-        let tau = out.tau.clone();
-        let d = &out.diagnostics;
-        let err: f64 = (0..3)
-            .map(|i| (d.tool_position[i] - d.reference_position[i]).powi(2))
-            .sum();
-        track_sq += err;
-        for i in 0..n {
-            peak_tau[i] = peak_tau[i].max(tau[i].abs());
-        }
-        let (phase, beta, w, ref_z, tool_z) = (
-            d.phase as u8,
-            d.beta,
-            d.w,
-            d.reference_position[2],
-            d.tool_position[2],
-        );
-        let (fhat, tau_ext) = (d.contact_force, d.external_torque.clone());
-        sim.advance(&tau, dt)?;
-        let force = sim.take_peak_force();
-        peak_force = peak_force.max(force);
-        if window.is_none() && force > 0.0 {
-            window = Some(ImpactWindow {
-                start: t,
-                peak_force: 0.0,
-                peak_force_estimate: 0.0,
-                peak_abs_tau: vec![0.0; n],
-                beta,
-            });
-        }
-        if let Some(w) = window.as_mut() {
-            w.peak_force = w.peak_force.max(force);
-            w.peak_force_estimate = w.peak_force_estimate.max(fhat[2]);
-            for (p, t) in w.peak_abs_tau.iter_mut().zip(&tau) {
-                *p = p.max(t.abs());
+    let summary = closed_loop::run(
+        &mut ctl,
+        &mut sim,
+        a.duration,
+        |p| -> Result<(), Box<dyn std::error::Error>> {
+            if let Some(f) = csv.as_mut() {
+                writeln!(f, "{}", csv_row(p).join(","))?;
             }
-            if t - w.start >= 0.1 {
-                impacts.push(json!({"t": w.start, "peak_force": w.peak_force,
-                    "peak_force_estimate": w.peak_force_estimate,
-                    "peak_abs_tau": w.peak_abs_tau.clone(), "beta": w.beta}));
-                window = None;
-            }
-        }
-        if let Some(f) = csv.as_mut() {
-            let mut row = vec![format!("{t:.4}")];
-            row.extend(sim.q.iter().map(|v| format!("{v:.6}")));
-            row.extend(tau.iter().map(|v| format!("{v:.4}")));
-            row.extend([tool_z, ref_z, sim.contact_force].map(|v| format!("{v:.6}")));
-            row.push(phase.to_string());
-            row.extend([beta, w].map(|v| format!("{v:.6e}")));
-            row.extend(fhat.iter().chain(&tau_ext).map(|v| format!("{v:.5}")));
-            writeln!(f, "{}", row.join(","))?;
-        }
-    }
-    let d = &ctl.output().diagnostics;
-    let summary = json!({
-        "steps": steps,
-        "impacts_with_contact": d.impacts.contacts,
-        "impacts_missed": d.impacts.missed,
-        "peak_abs_tau": peak_tau,
-        "peak_contact_force": peak_force,
-        "tracking_rms": (track_sq / steps.max(1) as f64).sqrt(),
-        "resyncs": ctl.state().resyncs,
-        "impacts": impacts,
-    });
+            Ok(())
+        },
+    )?;
     if a.json {
-        print_object(&summary, true)?;
+        print_object(&serde_json::to_value(&summary)?, true)?;
         return Ok(());
     }
     println!("impacts (peaks over 100 ms from first contact; τ includes gravity):");
@@ -289,25 +201,30 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             .map(|i| format!("{:>8}", format!("|τ{i}|")))
             .collect::<String>()
     );
-    for i in &impacts {
-        let taus: String = i["peak_abs_tau"]
-            .as_array()
-            .map(|v| {
-                v.iter()
-                    .map(|x| format!("{:>8.2}", x.as_f64().unwrap_or(f64::NAN)))
-                    .collect()
-            })
-            .unwrap_or_default();
-        println!(
-            "{:>8.2} {:>6.2} {:>9.2} {taus}",
-            i["t"].as_f64().unwrap_or(f64::NAN),
-            i["beta"].as_f64().unwrap_or(f64::NAN),
-            i["peak_force"].as_f64().unwrap_or(f64::NAN)
-        );
+    for i in &summary.impacts {
+        let taus: String = i.peak_abs_tau.iter().map(|x| format!("{x:>8.2}")).collect();
+        println!("{:>8.2} {:>6.2} {:>9.2} {taus}", i.t, i.beta, i.peak_force);
     }
-    if let serde_json::Value::Object(mut m) = summary {
+    if let serde_json::Value::Object(mut m) = serde_json::to_value(&summary)? {
         m.remove("impacts");
         print_object(&serde_json::Value::Object(m), false)?;
     }
     Ok(())
+}
+
+/// One CSV row of `preimpact simulate --csv`.
+fn csv_row(p: &closed_loop::Period) -> Vec<String> {
+    let mut row = vec![format!("{:.4}", p.t)];
+    row.extend(p.q.iter().map(|v| format!("{v:.6}")));
+    row.extend(p.tau.iter().map(|v| format!("{v:.4}")));
+    row.extend([p.tool_z, p.reference_z, p.contact_force].map(|v| format!("{v:.6}")));
+    row.push(p.phase.to_string());
+    row.extend([p.beta, p.w].map(|v| format!("{v:.6e}")));
+    row.extend(
+        p.contact_force_estimate
+            .iter()
+            .chain(p.external_torque)
+            .map(|v| format!("{v:.5}")),
+    );
+    row
 }

@@ -13,7 +13,8 @@ use crate::impact::{
     approach_speed_for_impulse, compute_contact_terms, impact_measure, normal_effective_mass,
     ContactWorkspace, MeasureStatus, MeasureWorkspace,
 };
-use crate::plan::{ImpactCounts, ImpactRequest, Phase, Planner, ToolState};
+use crate::plan::{ImpactCounts, ImpactRequest, Phase, Planner, Reference, ToolState};
+use crate::spatial::Se3;
 use crate::tasks::{
     impact_load, pose_error, velocity_bounds_into, write_clik_rows, write_damping_rows,
     write_impact_load_rows, write_impact_measure_rows, write_midrange_rows, ClikTerms,
@@ -464,42 +465,42 @@ impl Controller {
         let n = self.model.nv;
         check::joint_vector("q", q, n)?;
         check::joint_vector("dq", dq, n)?;
-        compute_mass_and_gravity(&self.model, &mut self.data, q)?;
-        let measure_ok = impact_measure(&self.model, &self.data, &mut self.measure, self.tool)?
-            == MeasureStatus::Ok;
-        frame_jacobian(&self.model, &self.data, self.tool, &mut self.jac)?;
-        let tool_pose = frame_placement(&self.model, &self.data, self.tool);
-        let mut tool_twist = Vector6::zeros();
-        for (c, v) in dq.iter().enumerate() {
-            tool_twist += self.jac.column(c) * *v;
-        }
-        let out = &mut self.out;
+        let (tool_pose, tool_twist) = self.tool_at(q, dq)?;
+        // A singular pose leaves w = 0 (and ∇w = 0) in the workspace.
+        impact_measure(&self.model, &self.data, &mut self.measure, self.tool)?;
         for i in 0..n {
             let m = self.limiter.max[i];
-            out.tau[i] = self.data.gravity_torque[i].clamp(-m, m);
+            self.out.tau[i] = self.data.gravity_torque[i].clamp(-m, m);
         }
-        let d = &mut out.diagnostics;
-        d.q_star.copy_from_slice(q);
-        d.dq_star.fill(0.0);
-        d.tool_position
-            .copy_from_slice(tool_pose.translation.as_slice());
-        d.tool_velocity.copy_from_slice(tool_twist.as_slice());
-        d.reference_position
-            .copy_from_slice(tool_pose.translation.as_slice());
-        d.w = if measure_ok { self.measure.w } else { 0.0 };
-        d.grad_w.copy_from_slice(self.measure.grad.as_slice());
-        d.beta = 0.0;
-        d.phase = Phase::Hold;
-        d.approach_speed = 0.0;
-        d.predicted_impulse = 0.0;
-        d.effective_mass = self.state.effective_mass;
-        d.reference_velocity = [0.0; 3];
-        d.external_torque.fill(0.0);
-        d.contact_force = [0.0; 3];
+        let measured = Measured {
+            tool_pose,
+            tool_twist,
+            contact_force: Vector3::zeros(),
+        };
+        let at_rest = Reference {
+            pose: tool_pose,
+            twist: Vector6::zeros(),
+            phase: Phase::Hold,
+            approach_speed: 0.0,
+        };
+        let d = &mut self.out.diagnostics;
         d.hqp_status.fill(LevelStatus::Optimal);
-        d.torque_limited = false;
-        d.resynced = false;
-        d.impacts = planner_counts(&self.state.planner);
+        report(
+            d,
+            &self.measure,
+            &self.state,
+            &Report {
+                q_star: q,
+                dq_star: &self.zeros,
+                measured: &measured,
+                reference: &at_rest,
+                beta: 0.0,
+                predicted_impulse: 0.0,
+                external_torque: &self.zeros,
+                torque_limited: false,
+                resynced: false,
+            },
+        );
         Ok(&self.out)
     }
 
@@ -512,6 +513,38 @@ impl Controller {
         dq: &[f64],
         targets: &Targets,
     ) -> Result<&StepOutput, Error> {
+        self.check_inputs(t, q, dq, targets)?;
+        let measured = self.measure(q, dq)?;
+        let first = self.start(t, q, &measured);
+        let resynced = self.resync(t, q);
+        self.requests(t, targets)?;
+        let beta = self.beta(t, targets, first);
+        let pose_star = self.model_at_q_star()?;
+        let reference = self.plan(t, &measured)?;
+        self.levels(targets, &measured, &pose_star, &reference, beta)?;
+        self.solve();
+        let torque_limited = self.low_level(q, dq)?;
+        report(
+            &mut self.out.diagnostics,
+            &self.measure,
+            &self.state,
+            &Report {
+                q_star: &self.state.q_star,
+                dq_star: &self.state.dq_star,
+                measured: &measured,
+                reference: &reference,
+                beta,
+                predicted_impulse: self.state.predicted_impulse,
+                external_torque: &self.state.observer.residual,
+                torque_limited,
+                resynced,
+            },
+        );
+        Ok(&self.out)
+    }
+
+    /// Inputs: sizes and finiteness of everything a step reads.
+    fn check_inputs(&self, t: f64, q: &[f64], dq: &[f64], targets: &Targets) -> Result<(), Error> {
         let n = self.model.nv;
         check::joint_vector("q", q, n)?;
         check::joint_vector("dq", dq, n)?;
@@ -535,54 +568,81 @@ impl Controller {
                 value,
             });
         }
-        let sc = &self.scenario;
-        let dt = sc.control_period;
-        let st = &mut self.state;
+        Ok(())
+    }
 
-        // Measured state: g(q) for eq. 5, the tool's pose and velocity for contact detection.
+    /// Kinematics and M, g at the measured `q`; the tool's pose and twist `J q̇` there.
+    fn tool_at(&mut self, q: &[f64], dq: &[f64]) -> Result<(Se3, Vector6<f64>), Error> {
         compute_mass_and_gravity(&self.model, &mut self.data, q)?;
+        frame_jacobian(&self.model, &self.data, self.tool, &mut self.jac)?;
+        let pose = frame_placement(&self.model, &self.data, self.tool);
+        let mut twist = Vector6::zeros();
+        for (c, v) in dq.iter().enumerate() {
+            twist += self.jac.column(c) * *v;
+        }
+        Ok((pose, twist))
+    }
+
+    /// Measured state: g(q) for eq. 5 (and M(q) for its implicit damping), the tool's pose and
+    /// velocity for contact detection, and the momentum observer's τ_ext from this measurement
+    /// and the torque of the period just ended, with the contact force at the tool that
+    /// explains it.
+    fn measure(&mut self, q: &[f64], dq: &[f64]) -> Result<Measured, Error> {
+        let (tool_pose, tool_twist) = self.tool_at(q, dq)?;
         self.g.copy_from_slice(self.data.gravity_torque.as_slice());
-        if sc.damping_discretization == DampingDiscretization::Implicit {
+        if self.scenario.damping_discretization == DampingDiscretization::Implicit {
             self.mass_q.copy_from(&self.data.mass_matrix);
         }
-        frame_jacobian(&self.model, &self.data, self.tool, &mut self.jac)?;
-        let tool_pose = frame_placement(&self.model, &self.data, self.tool);
-        let mut tool_twist = Vector6::zeros();
-        for (c, v) in dq.iter().enumerate() {
-            tool_twist += self.jac.column(c) * *v;
-        }
-        // The momentum observer: τ_ext from this measurement and the torque of the period just
-        // ended; the contact force at the tool that explains it.
+        let st = &mut self.state;
         self.observer
             .update(&self.model, &self.data, dq, &st.tau, &mut st.observer)?;
-        let contact_force = contact_force_estimate(&self.jac, &st.observer.residual);
+        Ok(Measured {
+            tool_pose,
+            tool_twist,
+            contact_force: contact_force_estimate(&self.jac, &st.observer.residual),
+        })
+    }
+
+    /// The first step starts q* at the measured q, τ at g(q) and the planner at the tool's
+    /// pose. Returns whether this is the first step.
+    fn start(&mut self, t: f64, q: &[f64], measured: &Measured) -> bool {
+        let st = &mut self.state;
         let first = !st.initialized;
         if first {
             st.initialized = true;
             st.q_star.copy_from_slice(q);
             st.dq_star.fill(0.0);
-            for i in 0..n {
+            for i in 0..self.model.nv {
                 st.tau[i] = self.g[i].clamp(-self.limiter.max[i], self.limiter.max[i]);
             }
-            st.planner = Some(Planner::new(sc.planner, tool_pose, t));
+            st.planner = Some(Planner::new(self.scenario.planner, measured.tool_pose, t));
             st.last_request = 0;
         }
+        first
+    }
+
+    /// Takes the time; resets q* to the measured q when the tracking error exceeds its limit.
+    /// Returns whether it did.
+    fn resync(&mut self, t: f64, q: &[f64]) -> bool {
+        let st = &mut self.state;
         st.t = t;
         let resynced = st
             .q_star
             .iter()
             .zip(q)
-            .any(|(a, b)| (a - b).abs() > sc.max_tracking_error);
+            .any(|(a, b)| (a - b).abs() > self.scenario.max_tracking_error);
         if resynced {
             st.q_star.copy_from_slice(q);
             st.resyncs = st.resyncs.saturating_add(1);
         }
+        resynced
+    }
 
-        // Requests: the scenario's schedule, then the request counter of the inputs.
-        let planner = st
-            .planner
-            .as_mut()
-            .ok_or_else(|| Error::InvalidProblem("planner missing".into()))?;
+    /// Requests: the scenario's schedule, then the request counter of the inputs.
+    fn requests(&mut self, t: f64, targets: &Targets) -> Result<(), Error> {
+        let sc = &self.scenario;
+        let st = &mut self.state;
+        let planner = planner_mut(&mut st.planner)?;
         while let Some(s) = sc.schedule.get(st.next_scheduled) {
             if s.t > t {
                 break;
@@ -607,9 +667,13 @@ impl Controller {
                 });
             }
         }
+        Ok(())
+    }
 
-        // β: a smoothstep ramp towards the requested activation (no torque jump).
-        let pc = &sc.preconfiguration;
+    /// β: the smoothstep ramp towards the requested activation (no torque jump).
+    fn beta(&mut self, t: f64, targets: &Targets, first: bool) -> f64 {
+        let pc = &self.scenario.preconfiguration;
+        let st = &mut self.state;
         let active = targets
             .preconfigure
             .unwrap_or(pc.active || pc.activate_at.is_some_and(|ta| t >= ta));
@@ -631,31 +695,35 @@ impl Controller {
                 st.load_ref = 0.0;
             }
         }
-        let beta = st.beta_ramp.at(t, pc.ramp_time);
+        st.beta_ramp.at(t, pc.ramp_time)
+    }
 
-        // Model terms at q*: M, J, w and ∇w (eq. 12) for the HQP.
+    /// Model terms at q*: M, J, w and ∇w (eq. 12) for the HQP, and w's normalisation. Returns
+    /// the tool's pose at q*.
+    fn model_at_q_star(&mut self) -> Result<Se3, Error> {
+        let pc = &self.scenario.preconfiguration;
+        let st = &mut self.state;
         compute_mass_and_gravity(&self.model, &mut self.data, &st.q_star)?;
         let measure_ok = impact_measure(&self.model, &self.data, &mut self.measure, self.tool)?
             == MeasureStatus::Ok;
-        let pose_star = frame_placement(&self.model, &self.data, self.tool);
         if pc.normalize_measure && st.w_ref == 0.0 && measure_ok && self.measure.w > 0.0 {
             st.w_ref = self.measure.w;
         }
-        let scale = if pc.normalize_measure && st.w_ref > 0.0 {
-            1.0 / st.w_ref
-        } else {
-            1.0
-        };
+        Ok(frame_placement(&self.model, &self.data, self.tool))
+    }
 
-        // Planner; the impact model gives each approach its speed (eq. 10 inverted).
+    /// Plan: the planner's reference; the impact model gives each approach its speed (eq. 10
+    /// inverted), and the impulse it predicts.
+    fn plan(&mut self, t: f64, measured: &Measured) -> Result<Reference, Error> {
         let (model, data, contact, tool, material, zeros) = (
             &self.model,
             &mut self.data,
             &mut self.contact,
             self.tool,
-            sc.material,
+            self.scenario.material,
             &self.zeros,
         );
+        let st = &mut self.state;
         let q_star = &st.q_star;
         let mut predicted = None;
         let mut speed = |r: &ImpactRequest| -> f64 {
@@ -678,20 +746,37 @@ impl Controller {
             v
         };
         let tool_state = ToolState {
-            position: tool_pose.translation,
-            velocity: tool_twist.fixed_rows::<3>(0).into_owned(),
-            force: contact_force,
+            position: measured.tool_pose.translation,
+            velocity: measured.tool_twist.fixed_rows::<3>(0).into_owned(),
+            force: measured.contact_force,
         };
-        let reference = planner.update(t, &tool_state, &mut speed);
+        let reference = planner_mut(&mut st.planner)?.update(t, &tool_state, &mut speed);
         if let Some(mass) = predicted {
             st.predicted_impulse = (1.0 + material.restitution) * reference.approach_speed * mass;
             st.effective_mass = mass;
         }
+        Ok(reference)
+    }
 
-        // Level 1: CLIK (eq. 4) with J(q*), e = x_d − x at q* or at the measured q.
+    /// Levels: level 1 is CLIK (eq. 4), level 2 β · eq. 16 (or the impact load) + α · eq. 17 +
+    /// damping; the constraints of every level are the q̇ bounds from the joint limits and the
+    /// Cartesian velocity rows.
+    fn levels(
+        &mut self,
+        targets: &Targets,
+        measured: &Measured,
+        pose_star: &Se3,
+        reference: &Reference,
+        beta: f64,
+    ) -> Result<(), Error> {
+        let n = self.model.nv;
+        let sc = &self.scenario;
+        let pc = &sc.preconfiguration;
+        let st = &mut self.state;
+        // Level 1 with J(q*), e = x_d − x at q* or at the measured q.
         let x = match sc.clik.error_from {
-            ClikErrorFrom::Reference => &pose_star,
-            ClikErrorFrom::Measured => &tool_pose,
+            ClikErrorFrom::Reference => pose_star,
+            ClikErrorFrom::Measured => &measured.tool_pose,
         };
         let error = pose_error(&reference.pose, x);
         let gains = Vector6::from_column_slice(&sc.clik.gains);
@@ -706,10 +791,15 @@ impl Controller {
         };
         write_clik_rows(&mut l1.a, &mut l1.b, 0, &clik, 1.0);
         l1.linear.fill(0.0);
-        // Level 2: β · eq. 16 (or the impact load) + α · eq. 17 + damping.
+        // Level 2.
         match pc.measure {
             PreconfigurationMeasure::Walker => {
                 // With normalisation the row is eq. 16 for w/w_ref: w and ∇w scale by 1/w_ref.
+                let scale = if pc.normalize_measure && st.w_ref > 0.0 {
+                    1.0 / st.w_ref
+                } else {
+                    1.0
+                };
                 write_impact_measure_rows(
                     &mut l2.a,
                     &mut l2.b,
@@ -723,11 +813,14 @@ impl Controller {
             PreconfigurationMeasure::ImpactLoad => {
                 // ℓ along the normal of the impact under way (or pending, or the inputs').
                 let given = Vector3::from(targets.impact_normal);
-                let normal = planner.normal().unwrap_or(if given.norm() > 1e-9 {
-                    given.normalize()
-                } else {
-                    Vector3::z()
-                });
+                let normal =
+                    planner_mut(&mut st.planner)?
+                        .normal()
+                        .unwrap_or(if given.norm() > 1e-9 {
+                            given.normalize()
+                        } else {
+                            Vector3::z()
+                        });
                 impact_load(
                     &self.model,
                     &self.data,
@@ -761,7 +854,7 @@ impl Controller {
         );
         write_damping_rows(&mut l2.a, &mut l2.b, 1 + n, n, sc.damping);
         l2.linear.fill(0.0);
-        // Constraints at every level: q̇ bounds from the joint limits, Cartesian velocity rows.
+        // Constraints.
         velocity_bounds_into(
             &self.model,
             &sc.bounds,
@@ -780,6 +873,13 @@ impl Controller {
                 c.c_upper[r] = v;
             }
         }
+        Ok(())
+    }
+
+    /// Solve: q̇* from the HQP (eq. 1) with every level's status, and its integral q*.
+    fn solve(&mut self) {
+        let n = self.model.nv;
+        let st = &mut self.state;
         let d = &mut self.out.diagnostics;
         match self.hqp.solve(&self.problem) {
             Ok(sol) => {
@@ -796,17 +896,22 @@ impl Controller {
                 d.hqp_status.fill(LevelStatus::NumericalError);
             }
         }
-        // q̇* and its integral q*.
+        let dt = self.scenario.control_period;
         for i in 0..n {
             st.q_star[i] += dt * st.dq_star[i];
         }
+    }
 
-        // Low level, eq. 5, then the torque limits.
-        let out = &mut self.out;
-        match sc.damping_discretization {
+    /// Low level: eq. 5, then the torque limits. Returns whether saturation or the rate limit
+    /// changed τ.
+    fn low_level(&mut self, q: &[f64], dq: &[f64]) -> Result<bool, Error> {
+        let dt = self.scenario.control_period;
+        let st = &mut self.state;
+        let tau = &mut self.out.tau;
+        match self.scenario.damping_discretization {
             DampingDiscretization::Explicit => {
                 self.gains
-                    .torque_into(&st.q_star, &st.dq_star, q, dq, &self.g, &mut out.tau)
+                    .torque_into(&st.q_star, &st.dq_star, q, dq, &self.g, tau)
             }
             DampingDiscretization::Implicit => self.gains.implicit_torque_into(
                 &mut self.implicit,
@@ -815,36 +920,68 @@ impl Controller {
                 (&st.q_star, &st.dq_star),
                 (q, dq),
                 &self.g,
-                &mut out.tau,
+                tau,
             )?,
         }
-        let limited = self.limiter.apply(&mut out.tau, &st.tau, dt);
-        st.tau.copy_from_slice(&out.tau);
-
-        let d = &mut out.diagnostics;
-        d.q_star.copy_from_slice(&st.q_star);
-        d.dq_star.copy_from_slice(&st.dq_star);
-        d.tool_position
-            .copy_from_slice(tool_pose.translation.as_slice());
-        d.tool_velocity.copy_from_slice(tool_twist.as_slice());
-        d.reference_position
-            .copy_from_slice(reference.pose.translation.as_slice());
-        d.w = self.measure.w;
-        d.grad_w.copy_from_slice(self.measure.grad.as_slice());
-        d.beta = beta;
-        d.phase = reference.phase;
-        d.approach_speed = reference.approach_speed;
-        d.predicted_impulse = st.predicted_impulse;
-        d.effective_mass = st.effective_mass;
-        d.reference_velocity
-            .copy_from_slice(&reference.twist.as_slice()[..3]);
-        d.external_torque.copy_from_slice(&st.observer.residual);
-        d.contact_force.copy_from_slice(contact_force.as_slice());
-        d.torque_limited = limited;
-        d.resynced = resynced;
-        d.impacts = planner_counts(&st.planner);
-        Ok(&self.out)
+        let limited = self.limiter.apply(tau, &st.tau, dt);
+        st.tau.copy_from_slice(tau);
+        Ok(limited)
     }
+}
+
+/// The measured side of a period: the tool's pose and world twist at (q, q̇), and the contact
+/// force that explains the observer's residual.
+struct Measured {
+    tool_pose: Se3,
+    tool_twist: Vector6<f64>,
+    contact_force: Vector3<f64>,
+}
+
+/// What a period reports besides τ, the HQP statuses and what the measure workspace and the
+/// state hold.
+struct Report<'a> {
+    q_star: &'a [f64],
+    dq_star: &'a [f64],
+    measured: &'a Measured,
+    reference: &'a Reference,
+    beta: f64,
+    predicted_impulse: f64,
+    external_torque: &'a [f64],
+    torque_limited: bool,
+    resynced: bool,
+}
+
+/// Diagnostics: the one fill of [`Diagnostics`] (besides `hqp_status`) for a step and for the
+/// output before the first step.
+fn report(d: &mut Diagnostics, measure: &MeasureWorkspace, st: &ControllerState, r: &Report) {
+    let (tool, reference) = (r.measured, r.reference);
+    d.q_star.copy_from_slice(r.q_star);
+    d.dq_star.copy_from_slice(r.dq_star);
+    d.tool_position
+        .copy_from_slice(tool.tool_pose.translation.as_slice());
+    d.tool_velocity.copy_from_slice(tool.tool_twist.as_slice());
+    d.reference_position
+        .copy_from_slice(reference.pose.translation.as_slice());
+    d.w = measure.w;
+    d.grad_w.copy_from_slice(measure.grad.as_slice());
+    d.beta = r.beta;
+    d.phase = reference.phase;
+    d.approach_speed = reference.approach_speed;
+    d.predicted_impulse = r.predicted_impulse;
+    d.effective_mass = st.effective_mass;
+    d.reference_velocity
+        .copy_from_slice(&reference.twist.as_slice()[..3]);
+    d.external_torque.copy_from_slice(r.external_torque);
+    d.contact_force
+        .copy_from_slice(tool.contact_force.as_slice());
+    d.torque_limited = r.torque_limited;
+    d.resynced = r.resynced;
+    d.impacts = planner_counts(&st.planner);
+}
+
+fn planner_mut(p: &mut Option<Planner>) -> Result<&mut Planner, Error> {
+    p.as_mut()
+        .ok_or_else(|| Error::InvalidProblem("planner missing".into()))
 }
 
 /// The frame the controller works at: `mounted` itself for a zero offset, else a new frame

@@ -4,6 +4,8 @@
 //! Euler with substeps. MuJoCo and Drake (through the bridge) are the independent simulators; this
 //! one shares the model and is only as good as it.
 
+pub mod closed_loop;
+
 use crate::algorithm::{
     compute_mass_and_gravity, compute_mass_cholesky, frame_jacobian, frame_placement,
     mass_inverse_mul_mut, nonlinear_effects,

@@ -171,9 +171,9 @@ impl HqpProblem {
             finite_level(k, "linear", l.linear.as_slice())?;
         }
         let c = &self.constraints;
-        finite("constraints.c", c.c.as_slice())?;
-        finite("constraints.e", c.e.as_slice())?;
-        finite("constraints.f", c.f.as_slice())?;
+        check::finite("constraints.c", c.c.as_slice())?;
+        check::finite("constraints.e", c.e.as_slice())?;
+        check::finite("constraints.f", c.f.as_slice())?;
         bounds(
             "constraints.lower/upper",
             c.lower.as_slice(),
@@ -201,17 +201,6 @@ fn check_not_empty(n: usize, levels: usize) -> Result<(), Error> {
         ));
     }
     Ok(())
-}
-
-fn finite(what: &'static str, x: &[f64]) -> Result<(), Error> {
-    match x.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(Error::NotFinite {
-            what,
-            index,
-            value: x[index],
-        }),
-        None => Ok(()),
-    }
 }
 
 fn finite_level(k: usize, what: &str, x: &[f64]) -> Result<(), Error> {

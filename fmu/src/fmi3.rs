@@ -750,25 +750,58 @@ pub unsafe extern "C" fn fmi3Reset(instance: fmi3Instance) -> fmi3Status {
 // Get and set values: Float64, Int32, Boolean and String exist; the other types do not.
 // ------------------------------------------------------------------------------------------
 
-/// Not supported: no variable is Float32.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetFloat32(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3Float32,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::Float32);
-    wrong_type(
-        instance,
-        api,
-        Type::Float32,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
+/// The count of a pair of arguments: the second if given, else the first.
+macro_rules! last {
+    ($a:expr) => {
+        $a
+    };
+    ($a:expr, $b:expr) => {
+        $b
+    };
 }
+
+/// Emits the typed accessor `$name` of a type no variable has: after the usual checks it
+/// refuses the call with [`wrong_type`]. The signatures are `fmi3Functions.h`'s: Binary has a
+/// sizes array, and the Clock accessors pass one value per reference (no `nValues`).
+macro_rules! unsupported {
+    ($name:ident: $api:ident($ty:ident), $values:ty $(; sizes $sizes:ty)? $(, $count:ident)?) => {
+        #[doc = concat!("Not supported: no variable is of type ", stringify!($ty), ".")]
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            instance: fmi3Instance,
+            valueReferences: *const fmi3ValueReference,
+            nValueReferences: usize,
+            $(_valueSizes: $sizes,)?
+            _values: $values,
+            $($count: usize,)?
+        ) -> fmi3Status {
+            let api = Api::$api(Type::$ty);
+            let n = last!(nValueReferences $(, $count)?);
+            wrong_type(instance, api, Type::$ty, valueReferences, nValueReferences, n)
+        }
+    };
+}
+
+unsupported!(fmi3GetFloat32: Get(Float32), *mut fmi3Float32, nValues);
+unsupported!(fmi3GetInt8: Get(Int8), *mut fmi3Int8, nValues);
+unsupported!(fmi3GetUInt8: Get(UInt8), *mut fmi3UInt8, nValues);
+unsupported!(fmi3GetInt16: Get(Int16), *mut fmi3Int16, nValues);
+unsupported!(fmi3GetUInt16: Get(UInt16), *mut fmi3UInt16, nValues);
+unsupported!(fmi3GetUInt32: Get(UInt32), *mut fmi3UInt32, nValues);
+unsupported!(fmi3GetInt64: Get(Int64), *mut fmi3Int64, nValues);
+unsupported!(fmi3GetUInt64: Get(UInt64), *mut fmi3UInt64, nValues);
+unsupported!(fmi3GetBinary: Get(Binary), *mut fmi3Binary; sizes *mut usize, nValues);
+unsupported!(fmi3GetClock: Get(Clock), *mut fmi3Clock);
+unsupported!(fmi3SetFloat32: Set(Float32), *const fmi3Float32, nValues);
+unsupported!(fmi3SetInt8: Set(Int8), *const fmi3Int8, nValues);
+unsupported!(fmi3SetUInt8: Set(UInt8), *const fmi3UInt8, nValues);
+unsupported!(fmi3SetInt16: Set(Int16), *const fmi3Int16, nValues);
+unsupported!(fmi3SetUInt16: Set(UInt16), *const fmi3UInt16, nValues);
+unsupported!(fmi3SetUInt32: Set(UInt32), *const fmi3UInt32, nValues);
+unsupported!(fmi3SetInt64: Set(Int64), *const fmi3Int64, nValues);
+unsupported!(fmi3SetUInt64: Set(UInt64), *const fmi3UInt64, nValues);
+unsupported!(fmi3SetBinary: Set(Binary), *const fmi3Binary; sizes *const usize, nValues);
+unsupported!(fmi3SetClock: Set(Clock), *const fmi3Clock);
 
 /// Reads Float64 variables (the table's Real).
 #[no_mangle]
@@ -790,86 +823,6 @@ pub unsafe extern "C" fn fmi3GetFloat64(
     )
 }
 
-/// Not supported: no variable is Int8.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetInt8(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3Int8,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::Int8);
-    wrong_type(
-        instance,
-        api,
-        Type::Int8,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is UInt8.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetUInt8(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3UInt8,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::UInt8);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt8,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is Int16.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetInt16(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3Int16,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::Int16);
-    wrong_type(
-        instance,
-        api,
-        Type::Int16,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is UInt16.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetUInt16(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3UInt16,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::UInt16);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt16,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
 /// Reads Int32 variables (the table's Integer).
 #[no_mangle]
 pub unsafe extern "C" fn fmi3GetInt32(
@@ -887,66 +840,6 @@ pub unsafe extern "C" fn fmi3GetInt32(
         values,
         nValues,
         ModelInstance::get_integer,
-    )
-}
-
-/// Not supported: no variable is UInt32.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetUInt32(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3UInt32,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::UInt32);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt32,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is Int64.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetInt64(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3Int64,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::Int64);
-    wrong_type(
-        instance,
-        api,
-        Type::Int64,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is UInt64.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetUInt64(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3UInt64,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::UInt64);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt64,
-        valueReferences,
-        nValueReferences,
-        nValues,
     )
 }
 
@@ -990,66 +883,6 @@ pub unsafe extern "C" fn fmi3GetString(
     })
 }
 
-/// Not supported: no variable is Binary.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetBinary(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _valueSizes: *mut usize,
-    _values: *mut fmi3Binary,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Get(Type::Binary);
-    wrong_type(
-        instance,
-        api,
-        Type::Binary,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is a Clock.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetClock(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *mut fmi3Clock,
-) -> fmi3Status {
-    let api = Api::Get(Type::Clock);
-    wrong_type(
-        instance,
-        api,
-        Type::Clock,
-        valueReferences,
-        nValueReferences,
-        nValueReferences,
-    )
-}
-
-/// Not supported: no variable is Float32.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetFloat32(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3Float32,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::Float32);
-    wrong_type(
-        instance,
-        api,
-        Type::Float32,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
 /// Writes Float64 variables: inputs, and parameters before initialization ends.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3SetFloat64(
@@ -1070,86 +903,6 @@ pub unsafe extern "C" fn fmi3SetFloat64(
     )
 }
 
-/// Not supported: no variable is Int8.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetInt8(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3Int8,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::Int8);
-    wrong_type(
-        instance,
-        api,
-        Type::Int8,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is UInt8.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetUInt8(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3UInt8,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::UInt8);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt8,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is Int16.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetInt16(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3Int16,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::Int16);
-    wrong_type(
-        instance,
-        api,
-        Type::Int16,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is UInt16.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetUInt16(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3UInt16,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::UInt16);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt16,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
 /// Writes Int32 variables: inputs, and parameters before initialization ends.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3SetInt32(
@@ -1167,66 +920,6 @@ pub unsafe extern "C" fn fmi3SetInt32(
         values,
         nValues,
         ModelInstance::set_integer,
-    )
-}
-
-/// Not supported: no variable is UInt32.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetUInt32(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3UInt32,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::UInt32);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt32,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is Int64.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetInt64(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3Int64,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::Int64);
-    wrong_type(
-        instance,
-        api,
-        Type::Int64,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is UInt64.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetUInt64(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3UInt64,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::UInt64);
-    wrong_type(
-        instance,
-        api,
-        Type::UInt64,
-        valueReferences,
-        nValueReferences,
-        nValues,
     )
 }
 
@@ -1266,46 +959,6 @@ pub unsafe extern "C" fn fmi3SetString(
         let values = slice(values, nValues, "values")?;
         abi::write_strings(inst, vr, values, "values", problem)
     })
-}
-
-/// Not supported: no variable is Binary.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetBinary(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _valueSizes: *const usize,
-    _values: *const fmi3Binary,
-    nValues: usize,
-) -> fmi3Status {
-    let api = Api::Set(Type::Binary);
-    wrong_type(
-        instance,
-        api,
-        Type::Binary,
-        valueReferences,
-        nValueReferences,
-        nValues,
-    )
-}
-
-/// Not supported: no variable is a Clock.
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetClock(
-    instance: fmi3Instance,
-    valueReferences: *const fmi3ValueReference,
-    nValueReferences: usize,
-    _values: *const fmi3Clock,
-) -> fmi3Status {
-    let api = Api::Set(Type::Clock);
-    wrong_type(
-        instance,
-        api,
-        Type::Clock,
-        valueReferences,
-        nValueReferences,
-        nValueReferences,
-    )
 }
 
 // ------------------------------------------------------------------------------------------

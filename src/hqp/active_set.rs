@@ -43,7 +43,7 @@
 
 use super::linalg::{
     amax, apply_q, apply_qt, axpy, col, dot, matmul, matvec, matvec_t, norm, qr, solve_upper,
-    solve_upper_t,
+    solve_upper_t, ColMajor, ColMajorMut,
 };
 
 /// One reduced QP, borrowed from the caller's buffers (all column-major).
@@ -481,10 +481,7 @@ impl ActiveSet {
             }
         }
         qr(
-            &mut self.gw,
-            ld,
-            nv,
-            w,
+            ColMajorMut::new(&mut self.gw, ld, nv, w),
             &mut self.tau_g,
             &mut self.perm_g,
             &mut self.norms,
@@ -519,23 +516,14 @@ impl ActiveSet {
             }
         } else {
             matmul(
-                qp.h,
-                qp.ldh,
-                &self.nmat,
-                ldv,
-                &mut self.bmat,
-                ldb,
-                mh,
-                nv,
-                q,
+                ColMajor::new(qp.h, qp.ldh, mh, nv),
+                ColMajor::new(&self.nmat, ldv, nv, q),
+                ColMajorMut::new(&mut self.bmat, ldb, mh, q),
             );
             matvec_t(&self.nmat, ldv, nv, q, qp.c, &mut self.t1);
         }
         let rho = qr(
-            &mut self.bmat,
-            ldb,
-            mh,
-            q,
+            ColMajorMut::new(&mut self.bmat, ldb, mh, q),
             &mut self.tau_b,
             &mut self.perm_b,
             &mut self.norms,
@@ -569,10 +557,7 @@ impl ActiveSet {
                 }
             }
             qr(
-                &mut self.vmat,
-                ldv,
-                q,
-                rho,
+                ColMajorMut::new(&mut self.vmat, ldv, q, rho),
                 &mut self.tau_v,
                 &mut self.perm_v,
                 &mut self.norms,

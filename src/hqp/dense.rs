@@ -2,7 +2,10 @@
 //! preallocated for one problem structure and allocation-free per solve.
 
 use super::active_set::{frobenius, ActiveSet, HtFactor, QpOutcome, QpView, Tolerances};
-use super::linalg::{apply_q, apply_qt, dot, matmul, matvec, matvec_t, norm, qr, solve_upper_t};
+use super::linalg::{
+    apply_q, apply_qt, dot, matmul, matvec, matvec_t, norm, qr, solve_upper_t, ColMajor,
+    ColMajorMut,
+};
 use super::nullspace::NullSpace;
 use super::problem::{Constraints, HqpProblem, HqpStructure};
 use super::settings::HqpSettings;
@@ -284,10 +287,7 @@ impl DenseHqp {
                 }
             }
             let rank = qr(
-                &mut self.ht,
-                n,
-                n,
-                me,
+                ColMajorMut::new(&mut self.ht, n, n, me),
                 &mut self.tau_h,
                 &mut self.perm_h,
                 &mut self.norms,
@@ -441,15 +441,9 @@ impl DenseHqp {
             }
             // H = A Z, g = b − A χ₀, c = Zᵀ ℓ.
             matmul(
-                level.a.as_slice(),
-                m,
-                &self.ns.z,
-                n,
-                &mut self.hbuf,
-                ldh,
-                m,
-                n,
-                r,
+                ColMajor::new(level.a.as_slice(), m, m, n),
+                ColMajor::new(&self.ns.z, n, n, r),
+                ColMajorMut::new(&mut self.hbuf, ldh, m, r),
             );
             matvec(level.a.as_slice(), m, m, n, &self.chi0, &mut self.gbuf);
             for (g, b) in self.gbuf[..m].iter_mut().zip(level.b.iter()) {
@@ -468,10 +462,7 @@ impl DenseHqp {
                 }
             }
             let rank = qr(
-                &mut self.ht,
-                n,
-                r,
-                m,
+                ColMajorMut::new(&mut self.ht, n, r, m),
                 &mut self.tau_h,
                 &mut self.perm_h,
                 &mut self.norms,
@@ -497,15 +488,9 @@ impl DenseHqp {
             }
             if mc > 0 {
                 matmul(
-                    &self.cbar,
-                    mc,
-                    &self.ns.z,
-                    n,
-                    &mut self.rows[n..],
-                    ldr,
-                    mc,
-                    n,
-                    r,
+                    ColMajor::new(&self.cbar, mc, mc, n),
+                    ColMajor::new(&self.ns.z, n, n, r),
+                    ColMajorMut::new(&mut self.rows[n..], ldr, mc, r),
                 );
                 matvec(&self.cbar, mc, mc, n, &self.chi0, &mut self.tmp_m);
                 for j in 0..mc {

@@ -44,19 +44,68 @@ pub(crate) fn col_mut(a: &mut [f64], ld: usize, rows: usize, j: usize) -> &mut [
     &mut a[j * ld..j * ld + rows]
 }
 
-/// `out (m × q) = a (m × k) · b (k × q)`.
-#[allow(clippy::too_many_arguments)] // reason: BLAS-style dimensions and leading dimensions
-pub(crate) fn matmul(
-    a: &[f64],
-    lda: usize,
-    b: &[f64],
-    ldb: usize,
-    out: &mut [f64],
-    ldo: usize,
-    m: usize,
-    k: usize,
-    q: usize,
-) {
+/// A borrowed column-major matrix: `rows × cols` in `data` with leading dimension `ld`
+/// (BLAS's `A, lda` together with its sizes).
+#[derive(Clone, Copy)]
+pub(crate) struct ColMajor<'a> {
+    pub data: &'a [f64],
+    pub ld: usize,
+    pub rows: usize,
+    pub cols: usize,
+}
+
+impl<'a> ColMajor<'a> {
+    /// The `rows × cols` matrix in `data` with leading dimension `ld`.
+    #[inline]
+    pub(crate) fn new(data: &'a [f64], ld: usize, rows: usize, cols: usize) -> Self {
+        Self {
+            data,
+            ld,
+            rows,
+            cols,
+        }
+    }
+}
+
+/// [`ColMajor`], writable.
+pub(crate) struct ColMajorMut<'a> {
+    pub data: &'a mut [f64],
+    pub ld: usize,
+    pub rows: usize,
+    pub cols: usize,
+}
+
+impl<'a> ColMajorMut<'a> {
+    /// The `rows × cols` matrix in `data` with leading dimension `ld`.
+    #[inline]
+    pub(crate) fn new(data: &'a mut [f64], ld: usize, rows: usize, cols: usize) -> Self {
+        Self {
+            data,
+            ld,
+            rows,
+            cols,
+        }
+    }
+}
+
+/// `out (m × q) = a (m × k) · b (k × q)`; `out` must be m × q.
+pub(crate) fn matmul(a: ColMajor, b: ColMajor, out: ColMajorMut) {
+    debug_assert!(b.rows == a.cols && out.rows == a.rows && out.cols == b.cols);
+    let ColMajor {
+        data: a,
+        ld: lda,
+        rows: m,
+        cols: k,
+    } = a;
+    let ColMajor {
+        data: b,
+        ld: ldb,
+        cols: q,
+        ..
+    } = b;
+    let ColMajorMut {
+        data: out, ld: ldo, ..
+    } = out;
     for j in 0..q {
         let oc = col_mut(out, ldo, m, j);
         oc.fill(0.0);
@@ -132,18 +181,20 @@ pub(crate) fn apply_reflector(v_tail: &[f64], tau: f64, y: &mut [f64]) {
 /// below the diagonal with their τ in `tau`, and `perm[j]` is the original index of column j.
 /// Without `pivot`, all `min(m, q)` reflectors are made and the rank counts the diagonal entries
 /// with `|R_jj| > tol`. `norms` is scratch of length ≥ 2q. Allocation-free.
-#[allow(clippy::too_many_arguments)] // reason: LAPACK-style in-place factorisation
 pub(crate) fn qr(
-    a: &mut [f64],
-    lda: usize,
-    m: usize,
-    q: usize,
+    a: ColMajorMut,
     tau: &mut [f64],
     perm: &mut [usize],
     norms: &mut [f64],
     tol: f64,
     pivot: bool,
 ) -> usize {
+    let ColMajorMut {
+        data: a,
+        ld: lda,
+        rows: m,
+        cols: q,
+    } = a;
     for (j, p) in perm[..q].iter_mut().enumerate() {
         *p = j;
     }
@@ -271,7 +322,12 @@ mod tests {
         let mut perm = vec![0; q];
         let mut norms = vec![0.0; 2 * q];
         let r = qr(
-            &mut a, m, m, q, &mut tau, &mut perm, &mut norms, 1e-10, true,
+            ColMajorMut::new(&mut a, m, m, q),
+            &mut tau,
+            &mut perm,
+            &mut norms,
+            1e-10,
+            true,
         );
         assert_eq!(r, 4);
         // Q R P^T reproduces the rank-r part: column perm[j] = Q [R_:j; 0].

@@ -3,8 +3,7 @@
 use super::args::{matrix_rows, parse_list, print_object};
 use clap::Args;
 use preimpact::control::{Controller, Scenario, Targets};
-use preimpact::sim::{RigidSim, SimSettings};
-use preimpact::Data;
+use preimpact::sim::{closed_loop, SimSettings};
 use serde_json::json;
 use std::io::Write;
 use std::path::PathBuf;
@@ -144,31 +143,13 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         return Err(format!("--duration must be in (0, 3600] s, got {}", a.duration).into());
     }
     let scenario = Scenario::from_file(&a.scenario)?;
-    let dt = scenario.control_period;
-    let mut ctl = Controller::new(scenario.clone())?;
-    let model = ctl.model().clone();
-    let n = model.nv;
+    let mut ctl = Controller::new(scenario)?;
+    let n = ctl.model().nv;
     let q0 = match &a.q0 {
         Some(s) => parse_list("q0", s, n)?,
         None if n == 7 => READY.to_vec(),
         None => return Err("--q0 is required for a model that is not the 7-joint Panda".into()),
     };
-    // The payload hangs at the tool frame; the table touches the contact point.
-    let tool = model.frame_id(&scenario.tool_frame)?;
-    let contact = ctl.contact_frame();
-    let mut data = Data::new(&model);
-    if let Some(p) = &scenario.payload {
-        let i = nalgebra::Matrix3::from_fn(|r, c| p.inertia[r][c]);
-        data.set_payload(
-            &model,
-            tool,
-            preimpact::Payload {
-                mass: p.mass,
-                com: p.com.into(),
-                inertia_com: i,
-            },
-        )?;
-    }
     let settings = SimSettings {
         table: Some(preimpact::sim::Table {
             height: a.table_height,
@@ -176,7 +157,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         }),
         ..Default::default()
     };
-    let mut sim = RigidSim::new(model, data, contact, &q0, settings)?;
+    let mut sim = closed_loop::rig(&ctl, &q0, settings)?;
     let mut csv = match &a.csv {
         Some(p) => {
             let mut f = std::io::BufWriter::new(
@@ -195,78 +176,19 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         }
         None => None,
     };
-    let steps = (a.duration / dt).round() as usize;
-    let targets = Targets::default();
-    let mut peak_tau = vec![0.0f64; n];
-    let mut peak_force = 0.0f64;
-    let mut track_sq = 0.0;
-    // Per impact: from the first contact force for 100 ms, the peak force and peak |τ_i|.
-    let mut impacts: Vec<serde_json::Value> = Vec::new();
-    let mut window: Option<(f64, f64, Vec<f64>, f64, f64)> = None;
-    for k in 0..steps {
-        let t = k as f64 * dt;
-        let out = ctl.step(t, &sim.q, &sim.dq, &targets)?;
-        let tau = out.tau.clone();
-        let d = &out.diagnostics;
-        let err: f64 = (0..3)
-            .map(|i| (d.tool_position[i] - d.reference_position[i]).powi(2))
-            .sum();
-        track_sq += err;
-        for i in 0..n {
-            peak_tau[i] = peak_tau[i].max(tau[i].abs());
-        }
-        let (phase, beta, w, ref_z, tool_z) = (
-            d.phase as u8,
-            d.beta,
-            d.w,
-            d.reference_position[2],
-            d.tool_position[2],
-        );
-        let (fhat, tau_ext) = (d.contact_force, d.external_torque.clone());
-        sim.advance(&tau, dt)?;
-        let force = sim.take_peak_force();
-        peak_force = peak_force.max(force);
-        if window.is_none() && force > 0.0 {
-            window = Some((t, 0.0, vec![0.0; n], beta, 0.0));
-        }
-        if let Some((t0, f, tp, b, fe)) = window.as_mut() {
-            *f = f.max(force);
-            *fe = fe.max(fhat[2]);
-            for i in 0..n {
-                tp[i] = tp[i].max(tau[i].abs());
+    let summary = closed_loop::run(
+        &mut ctl,
+        &mut sim,
+        a.duration,
+        |p| -> Result<(), Box<dyn std::error::Error>> {
+            if let Some(f) = csv.as_mut() {
+                writeln!(f, "{}", csv_row(p).join(","))?;
             }
-            if t - *t0 >= 0.1 {
-                impacts.push(
-                    json!({"t": *t0, "peak_force": *f, "peak_force_estimate": *fe,
-                        "peak_abs_tau": tp.clone(), "beta": *b}),
-                );
-                window = None;
-            }
-        }
-        if let Some(f) = csv.as_mut() {
-            let mut row = vec![format!("{t:.4}")];
-            row.extend(sim.q.iter().map(|v| format!("{v:.6}")));
-            row.extend(tau.iter().map(|v| format!("{v:.4}")));
-            row.extend([tool_z, ref_z, sim.contact_force].map(|v| format!("{v:.6}")));
-            row.push(phase.to_string());
-            row.extend([beta, w].map(|v| format!("{v:.6e}")));
-            row.extend(fhat.iter().chain(&tau_ext).map(|v| format!("{v:.5}")));
-            writeln!(f, "{}", row.join(","))?;
-        }
-    }
-    let d = &ctl.output().diagnostics;
-    let summary = json!({
-        "steps": steps,
-        "impacts_with_contact": d.impacts.0,
-        "impacts_missed": d.impacts.1,
-        "peak_abs_tau": peak_tau,
-        "peak_contact_force": peak_force,
-        "tracking_rms": (track_sq / steps.max(1) as f64).sqrt(),
-        "resyncs": ctl.state().resyncs,
-        "impacts": impacts,
-    });
+            Ok(())
+        },
+    )?;
     if a.json {
-        print_object(&summary, true)?;
+        print_object(&serde_json::to_value(&summary)?, true)?;
         return Ok(());
     }
     println!("impacts (peaks over 100 ms from first contact; τ includes gravity):");
@@ -279,25 +201,30 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
             .map(|i| format!("{:>8}", format!("|τ{i}|")))
             .collect::<String>()
     );
-    for i in &impacts {
-        let taus: String = i["peak_abs_tau"]
-            .as_array()
-            .map(|v| {
-                v.iter()
-                    .map(|x| format!("{:>8.2}", x.as_f64().unwrap_or(f64::NAN)))
-                    .collect()
-            })
-            .unwrap_or_default();
-        println!(
-            "{:>8.2} {:>6.2} {:>9.2} {taus}",
-            i["t"].as_f64().unwrap_or(f64::NAN),
-            i["beta"].as_f64().unwrap_or(f64::NAN),
-            i["peak_force"].as_f64().unwrap_or(f64::NAN)
-        );
+    for i in &summary.impacts {
+        let taus: String = i.peak_abs_tau.iter().map(|x| format!("{x:>8.2}")).collect();
+        println!("{:>8.2} {:>6.2} {:>9.2} {taus}", i.t, i.beta, i.peak_force);
     }
-    if let serde_json::Value::Object(mut m) = summary {
+    if let serde_json::Value::Object(mut m) = serde_json::to_value(&summary)? {
         m.remove("impacts");
         print_object(&serde_json::Value::Object(m), false)?;
     }
     Ok(())
+}
+
+/// One CSV row of `preimpact simulate --csv`.
+fn csv_row(p: &closed_loop::Period) -> Vec<String> {
+    let mut row = vec![format!("{:.4}", p.t)];
+    row.extend(p.q.iter().map(|v| format!("{v:.6}")));
+    row.extend(p.tau.iter().map(|v| format!("{v:.4}")));
+    row.extend([p.tool_z, p.reference_z, p.contact_force].map(|v| format!("{v:.6}")));
+    row.push(p.phase.to_string());
+    row.extend([p.beta, p.w].map(|v| format!("{v:.6e}")));
+    row.extend(
+        p.contact_force_estimate
+            .iter()
+            .chain(p.external_torque)
+            .map(|v| format!("{v:.5}")),
+    );
+    row
 }

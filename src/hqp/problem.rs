@@ -38,6 +38,36 @@ pub struct Constraints {
     pub f: DVector<f64>,
 }
 
+/// The sizes a solver is built for: a problem with other sizes is refused.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct HqpStructure {
+    /// Number of variables.
+    pub n: usize,
+    /// Rows of each level's `A_k`, highest priority first.
+    pub level_rows: Vec<usize>,
+    /// Rows of the general constraints `C`.
+    pub general_rows: usize,
+    /// Rows of the equalities `E`.
+    pub equality_rows: usize,
+}
+
+impl HqpStructure {
+    /// `Err(SizeMismatch)` unless `problem` has exactly this structure: the one check both
+    /// solvers run before a solve, as a solver built for one sparsity pattern refuses data of
+    /// another (Clarabel's `check_data_update_allowed`). Allocation-free.
+    pub fn check(&self, problem: &HqpProblem) -> Result<(), Error> {
+        check::size("HQP variables", problem.n, self.n)?;
+        check::size("HQP levels", problem.levels.len(), self.level_rows.len())?;
+        for (l, &m) in problem.levels.iter().zip(&self.level_rows) {
+            check::size("HQP level rows", l.a.nrows(), m)?;
+        }
+        let c = &problem.constraints;
+        check::size("HQP general rows", c.c.nrows(), self.general_rows)?;
+        check::size("HQP equality rows", c.e.nrows(), self.equality_rows)?;
+        Ok(())
+    }
+}
+
 /// A strict hierarchical QP over `χ ∈ ℝⁿ`: `levels[0]` has the highest priority.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HqpProblem {
@@ -59,16 +89,7 @@ impl HqpProblem {
         general_rows: usize,
         equality_rows: usize,
     ) -> Result<Self, Error> {
-        if n == 0 {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one variable".into(),
-            ));
-        }
-        if level_rows.is_empty() {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one level".into(),
-            ));
-        }
+        check_not_empty(n, level_rows.len())?;
         Ok(Self {
             n,
             levels: level_rows
@@ -92,28 +113,20 @@ impl HqpProblem {
     }
 
     /// Rows per level, general rows and equality rows: the structure a solver is built for.
-    pub fn structure(&self) -> (Vec<usize>, usize, usize) {
-        (
-            self.levels.iter().map(|l| l.a.nrows()).collect(),
-            self.constraints.c.nrows(),
-            self.constraints.e.nrows(),
-        )
+    pub fn structure(&self) -> HqpStructure {
+        HqpStructure {
+            n: self.n,
+            level_rows: self.levels.iter().map(|l| l.a.nrows()).collect(),
+            general_rows: self.constraints.c.nrows(),
+            equality_rows: self.constraints.e.nrows(),
+        }
     }
 
     /// `Err` unless every size is consistent with `n`: what [`HqpProblem::validate`] checks first.
     /// Allocation-free on success.
     pub fn validate_sizes(&self) -> Result<(), Error> {
         let n = self.n;
-        if n == 0 {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one variable".into(),
-            ));
-        }
-        if self.levels.is_empty() {
-            return Err(Error::InvalidProblem(
-                "an HQP needs at least one level".into(),
-            ));
-        }
+        check_not_empty(n, self.levels.len())?;
         for (k, l) in self.levels.iter().enumerate() {
             if l.a.ncols() != n {
                 return Err(Error::InvalidProblem(format!(
@@ -158,9 +171,9 @@ impl HqpProblem {
             finite_level(k, "linear", l.linear.as_slice())?;
         }
         let c = &self.constraints;
-        finite("constraints.c", c.c.as_slice())?;
-        finite("constraints.e", c.e.as_slice())?;
-        finite("constraints.f", c.f.as_slice())?;
+        check::finite("constraints.c", c.c.as_slice())?;
+        check::finite("constraints.e", c.e.as_slice())?;
+        check::finite("constraints.f", c.f.as_slice())?;
         bounds(
             "constraints.lower/upper",
             c.lower.as_slice(),
@@ -175,15 +188,19 @@ impl HqpProblem {
     }
 }
 
-fn finite(what: &'static str, x: &[f64]) -> Result<(), Error> {
-    match x.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(Error::NotFinite {
-            what,
-            index,
-            value: x[index],
-        }),
-        None => Ok(()),
+/// An HQP has at least one variable and one level.
+fn check_not_empty(n: usize, levels: usize) -> Result<(), Error> {
+    if n == 0 {
+        return Err(Error::InvalidProblem(
+            "an HQP needs at least one variable".into(),
+        ));
     }
+    if levels == 0 {
+        return Err(Error::InvalidProblem(
+            "an HQP needs at least one level".into(),
+        ));
+    }
+    Ok(())
 }
 
 fn finite_level(k: usize, what: &str, x: &[f64]) -> Result<(), Error> {

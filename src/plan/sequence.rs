@@ -93,11 +93,7 @@ impl PlannerSettings {
             ),
         ];
         for (what, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(crate::Error::InvalidProblem(format!(
-                    "{what} must be finite and > 0, got {v}"
-                )));
-            }
+            crate::check::positive(what, v)?;
         }
         if self.min_approach_speed > self.max_approach_speed {
             return Err(crate::Error::InvalidProblem(
@@ -150,6 +146,22 @@ pub enum Phase {
     Press = 4,
     /// Moving back to the pre-impact pose after contact (or a missed impact).
     Retreat = 5,
+}
+
+/// How the impacts of a planner ended so far. Serialised as the pair `[contacts, missed]`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(into = "(u32, u32)")]
+pub struct ImpactCounts {
+    /// Impacts with detected contact.
+    pub contacts: u32,
+    /// Impacts that overshot the surface without contact.
+    pub missed: u32,
+}
+
+impl From<ImpactCounts> for (u32, u32) {
+    fn from(c: ImpactCounts) -> Self {
+        (c.contacts, c.missed)
+    }
 }
 
 /// The measured tool state the planner watches for contact.
@@ -251,14 +263,12 @@ impl Planner {
         self.request.or(self.pending).map(|r| r.normal)
     }
 
-    /// The current phase.
-    pub fn phase(&self) -> Phase {
-        self.phase
-    }
-
     /// Impacts with detected contact, and impacts that overshot without contact, so far.
-    pub fn counts(&self) -> (u32, u32) {
-        (self.contacts, self.missed)
+    pub fn counts(&self) -> ImpactCounts {
+        ImpactCounts {
+            contacts: self.contacts,
+            missed: self.missed,
+        }
     }
 
     /// Queues a request; it starts now if the planner holds, else when the current one ends (a

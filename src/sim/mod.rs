@@ -4,6 +4,8 @@
 //! Euler with substeps. MuJoCo and Drake (through the bridge) are the independent simulators; this
 //! one shares the model and is only as good as it.
 
+pub mod closed_loop;
+
 use crate::algorithm::{
     compute_mass_and_gravity, compute_mass_cholesky, frame_jacobian, frame_placement,
     mass_inverse_mul_mut, nonlinear_effects,
@@ -91,13 +93,7 @@ impl RigidSim {
     ) -> Result<Self, Error> {
         check::joint_vector("q0", q0, model.nv)?;
         check::index("tool frame", tool, model.frames.len())?;
-        if !(settings.substep.is_finite() && settings.substep > 0.0) {
-            return Err(Error::OutOfRange {
-                what: "substep",
-                value: settings.substep,
-                expected: "> 0 s",
-            });
-        }
+        check::positive("substep", settings.substep)?;
         let n = model.nv;
         let friction = (settings.friction && n == 7).then(GazFriction::panda);
         Ok(Self {

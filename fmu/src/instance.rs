@@ -1,6 +1,6 @@
 //! One FMU instance and its FMI-version-independent lifecycle (STYLE.md items 11, 13, 14): the
-//! state, the communication time, the logger, the FMU states it owns, and the calls into the
-//! [`ModelInstance`]. The state-machine table itself sits at the top of each glue file (`fmi2.rs`).
+//! state, the logger, the FMU states it owns, and the calls into the [`ModelInstance`] (which
+//! owns the experiment's time, [`crate::clock`]). The state-machine table itself sits at the top of each glue file (`fmi2.rs`).
 
 use crate::model::{ModelError, ModelInstance, ModelSnapshot};
 use serde::{Deserialize, Serialize};
@@ -93,11 +93,6 @@ impl From<ModelError> for Problem {
     }
 }
 
-/// Whether two communication points are the same, relative to their size (1e-9, at least 1e-9 s).
-pub fn is_close(a: f64, b: f64) -> bool {
-    (a - b).abs() <= 1e-9 * 1f64.max(a.abs()).max(b.abs())
-}
-
 /// The log category of a message with `status`: FMI's standardized `logStatus*` names (FMI 3.0
 /// §2.4.5, declared in `modelDescription.xml`), `logEvents` for lifecycle messages.
 pub fn category(status: Status) -> &'static str {
@@ -112,65 +107,15 @@ pub fn category(status: Status) -> &'static str {
 /// Receives log messages: status, category, message.
 pub type Logger = Box<dyn Fn(Status, &str, &str)>;
 
-/// The communication time: `base + n·h`, exact for constant steps (no accumulated round-off).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Clock {
-    /// Time at the last change of step size.
-    pub base: f64,
-    /// The current step size.
-    pub h: f64,
-    /// Steps of size `h` since `base`.
-    pub n: u64,
-}
-
-impl Clock {
-    fn start(t: f64) -> Clock {
-        Clock {
-            base: t,
-            h: 0.0,
-            n: 0,
-        }
-    }
-
-    /// The current communication point.
-    pub fn time(&self) -> f64 {
-        self.base + self.n as f64 * self.h
-    }
-
-    fn advance(&mut self, h: f64) {
-        if h != self.h {
-            *self = Clock {
-                base: self.time(),
-                h,
-                n: 0,
-            };
-        }
-        self.n = self.n.saturating_add(1);
-    }
-
-    /// A restored clock must give finite times: finite base, finite h ≥ 0, and n within the
-    /// integers an f64 holds exactly.
-    fn is_valid(&self) -> bool {
-        self.base.is_finite()
-            && self.h.is_finite()
-            && self.h >= 0.0
-            && self.n < 1 << 53
-            && self.time().is_finite()
-    }
-}
-
 /// What an FMU state holds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct InstanceSnapshot {
     state: State,
-    start_time: f64,
-    stop_time: Option<f64>,
-    clock: Clock,
     model: ModelSnapshot,
 }
 
 /// Format tag of serialized FMU states.
-const STATE_FORMAT: &str = "preimpact-fmu-state/1";
+const STATE_FORMAT: &str = "preimpact-fmu-state/2";
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -178,9 +123,6 @@ struct SerialState {
     format: String,
     guid: String,
     state: State,
-    start_time: f64,
-    stop_time: Option<f64>,
-    clock: Clock,
     model: serde_json::Value,
 }
 
@@ -191,9 +133,6 @@ impl InstanceSnapshot {
             format: STATE_FORMAT.into(),
             guid: crate::variables::guid(),
             state: self.state,
-            start_time: self.start_time,
-            stop_time: self.stop_time,
-            clock: self.clock,
             model: self.model.to_value()?,
         };
         serde_json::to_vec(&s).map_err(|e| Problem::error(format!("FMU state: {e}")))
@@ -216,21 +155,11 @@ impl InstanceSnapshot {
                 s.guid
             )));
         }
-        if !s.start_time.is_finite()
-            || s.stop_time
-                .is_some_and(|t| !(t.is_finite() && t >= s.start_time))
-            || !s.clock.is_valid()
-        {
-            return Err(Problem::error(
-                "FMU state: the start time, stop time or communication clock is not finite",
-            ));
-        }
+        let model = ModelSnapshot::from_value(s.model)
+            .map_err(|e| Problem::error(format!("FMU state: {e}")))?;
         Ok(InstanceSnapshot {
             state: s.state,
-            start_time: s.start_time,
-            stop_time: s.stop_time,
-            clock: s.clock,
-            model: ModelSnapshot::from_value(s.model)?,
+            model,
         })
     }
 }
@@ -246,11 +175,8 @@ pub struct Instance {
     /// With logging off, log nothing at all (FMI 3: the logger is then not called); FMI 2
     /// still reports Warning and worse.
     pub silent_when_off: bool,
-    /// The controller adapter.
+    /// The controller adapter; it owns the experiment's time.
     pub model: ModelInstance,
-    start_time: f64,
-    stop_time: Option<f64>,
-    clock: Clock,
     logger: Logger,
     /// Addresses of the FMU states this instance handed out and has not freed.
     pub fmu_states: HashSet<usize>,
@@ -272,9 +198,6 @@ impl Instance {
             logging_on,
             silent_when_off: false,
             model: ModelInstance::new(resources),
-            start_time: 0.0,
-            stop_time: None,
-            clock: Clock::start(0.0),
             logger,
             fmu_states: HashSet::new(),
             strings: Vec::new(),
@@ -302,28 +225,13 @@ impl Instance {
 
     /// The current communication point.
     pub fn time(&self) -> f64 {
-        self.clock.time()
+        self.model.time()
     }
 
     /// `fmi2SetupExperiment`: start time and optional stop time (tolerance is unused: the
     /// controller is discrete).
     pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Result<(), Problem> {
-        if !start.is_finite() {
-            return Err(Problem::error(format!(
-                "startTime must be finite, received {start}"
-            )));
-        }
-        if let Some(s) = stop {
-            if s.is_nan() || s < start {
-                return Err(Problem::error(format!(
-                    "stopTime must be >= startTime = {start}, received {s}"
-                )));
-            }
-        }
-        self.start_time = start;
-        self.stop_time = stop;
-        self.clock = Clock::start(start);
-        Ok(())
+        Ok(self.model.setup_experiment(start, stop)?)
     }
 
     /// Enter initialization mode.
@@ -335,7 +243,7 @@ impl Instance {
 
     /// Exit initialization mode: the controller is built from the parameters.
     pub fn exit_initialization(&mut self) -> Result<(), Problem> {
-        self.model.exit_initialization(self.start_time)?;
+        self.model.exit_initialization()?;
         self.state = State::StepComplete;
         Ok(())
     }
@@ -345,40 +253,11 @@ impl Instance {
     /// state: FMI 2's StepFailed, FMI 3's Step Mode). A refused step (Error) also moves τ to
     /// the hold torque, so that an importer that keeps applying τ applies no stale command.
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), Problem> {
-        let result = self.checked_step(t, h);
+        let result = self.model.do_step(t, h).map_err(Problem::from);
         if matches!(&result, Err(p) if p.status != Status::Discard) {
             self.model.hold();
         }
         result
-    }
-
-    fn checked_step(&mut self, t: f64, h: f64) -> Result<(), Problem> {
-        if !(h > 0.0 && h.is_finite()) {
-            return Err(Problem::error(format!(
-                "communicationStepSize must be finite and > 0, received {h}"
-            )));
-        }
-        let expected = self.time();
-        if !is_close(t, expected) {
-            return Err(Problem::error(format!(
-                "currentCommunicationPoint: expected {expected}, received {t}"
-            )));
-        }
-        if let Some(stop) = self.stop_time {
-            if expected + h > stop && !is_close(expected + h, stop) {
-                return Err(Problem::error(format!(
-                    "step to {} passes stopTime = {stop}",
-                    expected + h
-                )));
-            }
-        }
-        match self.model.do_step(expected, h) {
-            Ok(()) => {
-                self.clock.advance(h);
-                Ok(())
-            }
-            Err(e) => Err(Problem::from(e)),
-        }
     }
 
     /// Terminate.
@@ -390,9 +269,6 @@ impl Instance {
     /// Reset to the state after instantiation (FMU states stay valid).
     pub fn reset(&mut self) -> Result<(), Problem> {
         self.model.set_start_values();
-        self.start_time = 0.0;
-        self.stop_time = None;
-        self.clock = Clock::start(0.0);
         self.state = State::Instantiated;
         Ok(())
     }
@@ -401,9 +277,6 @@ impl Instance {
     pub fn snapshot(&self) -> InstanceSnapshot {
         InstanceSnapshot {
             state: self.state,
-            start_time: self.start_time,
-            stop_time: self.stop_time,
-            clock: self.clock,
             model: self.model.snapshot(),
         }
     }
@@ -414,9 +287,6 @@ impl Instance {
         self.model
             .set_initializing(s.state == State::InitializationMode);
         self.state = s.state;
-        self.start_time = s.start_time;
-        self.stop_time = s.stop_time;
-        self.clock = s.clock;
         Ok(())
     }
 }
@@ -441,19 +311,6 @@ mod tests {
     }
 
     #[test]
-    fn clock_is_start_plus_n_steps() {
-        let mut c = Clock::start(0.1);
-        for _ in 0..1000 {
-            c.advance(0.001);
-        }
-        assert_eq!(c.time(), 0.1 + 1000.0 * 0.001);
-        c.advance(0.002);
-        assert!(is_close(c.time(), 1.102));
-        assert!(!is_close(1.0, 1.0 + 1e-6));
-        assert!(is_close(1e6, 1e6 + 1e-4));
-    }
-
-    #[test]
     fn time_checks_state_expected_and_received() {
         let (mut i, _) = instance();
         i.setup_experiment(0.0, Some(0.002)).unwrap();
@@ -468,7 +325,11 @@ mod tests {
         assert!(i.do_step(0.0, 0.0).is_err());
         assert!(i.do_step(0.0, f64::NAN).is_err());
         i.do_step(0.0, 0.001).unwrap();
-        i.do_step(0.001, 0.001).unwrap();
+        i.do_step(0.001, 0.0005).unwrap();
+        i.do_step(0.0015, 0.0005).unwrap();
+        // One owner of time: the communication point and the `time` variable are one value.
+        let time = i.model.get_real(Vr::Time as u32).unwrap();
+        assert_eq!(i.time().to_bits(), time.to_bits());
         let e = i.do_step(0.002, 0.001).unwrap_err();
         assert!(e.message.contains("stopTime"), "{}", e.message);
         assert!(i.setup_experiment(1.0, Some(0.5)).is_err());

@@ -5,7 +5,8 @@
 //! - [`description`]: the FMI 2.0 and FMI 3.0 `modelDescription.xml`, generated from the table;
 //! - [`documentation`]: the FMU's `documentation/index.html`, generated from the table;
 //! - [`model`]: the model adapter (parameters, inputs, outputs, the core `Controller`), no FMI types;
-//! - [`instance`]: one instance's FMI-version-independent lifecycle (state, time, logger, FMU states);
+//! - [`clock`]: the experiment's time (start, stop, the communication clock), kept once;
+//! - [`instance`]: one instance's FMI-version-independent lifecycle (state, logger, FMU states);
 //! - [`resources`]: the resources directory from the importer's URI or path;
 //! - [`fmi2`]: the FMI 2.0 Co-Simulation C ABI, hand-written;
 //! - [`fmi3`]: the FMI 3.0 Co-Simulation C ABI, hand-written;
@@ -16,6 +17,7 @@
 #![warn(missing_docs)]
 
 mod abi;
+pub mod clock;
 pub mod description;
 pub mod documentation;
 pub mod fmi2;

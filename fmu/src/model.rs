@@ -11,8 +11,10 @@
 //!   the binary.
 //! - When initialization ends the outputs are calculated at the inputs (q, q̇):
 //!   [`Controller::initial_output`], i.e. τ = g(q) within the limits, q* = q.
-//! - The controller is sampled at `start + k·control_period`. A communication step [t, t + h)
-//!   runs every control tick that falls in it with the inputs held (zero-order hold), so any
+//! - The model owns the experiment's time ([`Experiment`]: start, stop, the communication
+//!   clock) and checks every step against it. The controller is sampled at
+//!   `start + k·control_period`. A communication step [t, t + h) runs every control tick that
+//!   falls in it with the inputs held (zero-order hold), so any
 //!   h > 0 works: h = n·Δt runs n ticks, a shorter step may run none (the outputs hold); a step of
 //!   more than [`MAX_TICKS_PER_STEP`] ticks is refused, so no call blocks the importer. Inputs
 //!   set before a step act in that step, so outputs never depend directly on inputs.
@@ -24,6 +26,7 @@
 //! - `compute_time` is the wall-clock time of the last step's controller work: a diagnostic,
 //!   the one output that is not reproducible.
 
+use crate::clock::Experiment;
 use crate::variables::{Causality, Kind, Vr, VARIABLES};
 use preimpact::control::{
     Controller, ControllerState, GainPreset, ImpedanceGains, PayloadSpec, Scenario, StepOutput,
@@ -263,8 +266,7 @@ pub struct Outputs {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelSnapshot {
-    time: f64,
-    start_time: f64,
+    experiment: Experiment,
     ticks: u64,
     parameters: Parameters,
     inputs: Inputs,
@@ -301,6 +303,8 @@ impl ModelSnapshot {
 
 /// A mutable reference to the storage of one variable.
 enum Slot<'a> {
+    /// `time`, read from the clock (never settable).
+    Time(f64),
     Real(&'a mut f64),
     Integer(&'a mut i32),
     Boolean(&'a mut bool),
@@ -310,7 +314,7 @@ enum Slot<'a> {
 impl Slot<'_> {
     fn type_name(&self) -> &'static str {
         match self {
-            Slot::Real(_) => "Real",
+            Slot::Time(_) | Slot::Real(_) => "Real",
             Slot::Integer(_) => "Integer",
             Slot::Boolean(_) => "Boolean",
             Slot::String(_) => "String",
@@ -320,10 +324,9 @@ impl Slot<'_> {
 
 /// The controller as the FMU sees it.
 pub struct ModelInstance {
-    time: f64,
-    /// The time of control tick 0.
-    start_time: f64,
-    /// Control ticks run since `start_time`.
+    /// Start, stop and the communication clock; control tick 0 is at the start.
+    experiment: Experiment,
+    /// Control ticks run since the start.
     ticks: u64,
     parameters: Parameters,
     inputs: Inputs,
@@ -345,8 +348,7 @@ impl ModelInstance {
     /// FMU's resources directory, against which a relative `urdf` is resolved.
     pub fn new(resources: Option<PathBuf>) -> ModelInstance {
         let mut m = ModelInstance {
-            time: 0.0,
-            start_time: 0.0,
+            experiment: Experiment::default(),
             ticks: 0,
             parameters: Parameters::default(),
             inputs: Inputs::default(),
@@ -368,8 +370,7 @@ impl ModelInstance {
         self.dirty = true;
         self.preview = None;
         self.outputs = Outputs::default();
-        self.time = 0.0;
-        self.start_time = 0.0;
+        self.experiment = Experiment::default();
         self.ticks = 0;
         for v in VARIABLES {
             match (self.slot(v.vr), v.kind) {
@@ -388,7 +389,7 @@ impl ModelInstance {
         use Vr::*;
         let (i, o, p) = (&mut self.inputs, &mut self.outputs, &mut self.parameters);
         match vr {
-            Time => Slot::Real(&mut self.time),
+            Time => Slot::Time(self.experiment.time()),
             Q1 | Q2 | Q3 | Q4 | Q5 | Q6 | Q7 => Slot::Real(&mut i.q[vr.offset(Q1)]),
             Dq1 | Dq2 | Dq3 | Dq4 | Dq5 | Dq6 | Dq7 => Slot::Real(&mut i.dq[vr.offset(Dq1)]),
             ImpactPosition1 | ImpactPosition2 | ImpactPosition3 => {
@@ -543,6 +544,7 @@ impl ModelInstance {
     pub fn get_real(&mut self, vr: u32) -> Result<f64, ModelError> {
         self.calculate_values(vr);
         match self.lookup(vr, "Real")? {
+            Slot::Time(t) => Ok(t),
             Slot::Real(x) => Ok(*x),
             _ => unreachable!("lookup checked the type"),
         }
@@ -633,14 +635,21 @@ impl ModelInstance {
         urdf_path_of(&self.parameters, self.resources.as_deref())
     }
 
-    /// Hook: ends initialization at `start_time`: builds the controller from the parameters and
-    /// calculates the initial outputs at the inputs.
-    pub fn exit_initialization(&mut self, start_time: f64) -> Result<(), ModelError> {
-        if !start_time.is_finite() {
-            return Err(ModelError::Invalid(format!(
-                "start time must be finite, received {start_time}"
-            )));
-        }
+    /// The current communication point.
+    pub fn time(&self) -> f64 {
+        self.experiment.time()
+    }
+
+    /// Hook: `startTime` and the optional `stopTime` (before initialization ends; the
+    /// lifecycle enforces it): the clock stands at the start.
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Result<(), ModelError> {
+        self.experiment = Experiment::new(start, stop).map_err(ModelError::Invalid)?;
+        Ok(())
+    }
+
+    /// Hook: ends initialization at the experiment's start: builds the controller from the
+    /// parameters and calculates the initial outputs at the inputs.
+    pub fn exit_initialization(&mut self) -> Result<(), ModelError> {
         let mut controller = match self.preview.take() {
             Some((p, c)) if p == self.parameters => c,
             _ => Controller::new(self.scenario()?)
@@ -656,8 +665,6 @@ impl ModelInstance {
         self.outputs = outputs;
         self.controller = Some(controller);
         self.initializing = false;
-        self.time = start_time;
-        self.start_time = start_time;
         self.ticks = 0;
         Ok(())
     }
@@ -730,14 +737,15 @@ impl ModelInstance {
         outputs.contact_force = d.contact_force;
     }
 
-    /// Hook: one communication step [t, t + h): runs every control tick in it (see the module
-    /// doc). `h > 0` and finite is checked by the caller too.
+    /// Hook: one communication step [t, t + h): `t` must be the current communication point,
+    /// `h` finite and > 0, `t + h` not past the stop time ([`Experiment::check_step`]); runs
+    /// every control tick in it (see the module doc). Only a step that ran advances the clock.
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), ModelError> {
-        if !(h > 0.0 && h.is_finite() && t.is_finite()) {
-            return Err(ModelError::Invalid(format!(
-                "communication step from {t} s of {h} s: expected a finite time and a finite step > 0"
-            )));
-        }
+        self.experiment
+            .check_step(t, h)
+            .map_err(ModelError::Invalid)?;
+        // The clock's point, not the caller's (they agree to rounding).
+        let t = self.experiment.time();
         if self.controller.is_none() {
             return Err(ModelError::Invalid("do_step before initialization".into()));
         }
@@ -746,7 +754,7 @@ impl ModelInstance {
         let end = t + h;
         let end = end - (1e-9 * 1f64.max(end.abs())).min(1e-3 * h);
         let first_tick = self.ticks;
-        let (start, dt) = (self.start_time, self.parameters.control_period);
+        let (start, dt) = (self.experiment.start, self.parameters.control_period);
         // The ticks this step would run, bounded so that no call blocks the importer for long.
         let ticks = ((end - (start + first_tick as f64 * dt)) / dt)
             .ceil()
@@ -775,7 +783,7 @@ impl ModelInstance {
             self.outputs.tau = [0.0; 7];
             self.outputs.compute_time = clock.elapsed().as_secs_f64();
             self.ticks = k;
-            self.time = t + h;
+            self.experiment.clock.advance(h);
             return Ok(());
         }
         // `ticks` bounds the loop whatever the floating-point comparison does.
@@ -803,7 +811,7 @@ impl ModelInstance {
                 }
                 self.outputs.compute_time = clock.elapsed().as_secs_f64();
                 self.ticks = k;
-                self.time = t + h;
+                self.experiment.clock.advance(h);
                 Ok(())
             }
             Err(reason) => {
@@ -836,8 +844,7 @@ impl ModelInstance {
     /// A snapshot of everything that evolves.
     pub fn snapshot(&self) -> ModelSnapshot {
         ModelSnapshot {
-            time: self.time,
-            start_time: self.start_time,
+            experiment: self.experiment,
             ticks: self.ticks,
             parameters: self.parameters.clone(),
             inputs: self.inputs.clone(),
@@ -851,18 +858,23 @@ impl ModelInstance {
     }
 
     /// Restores a snapshot (rebuilding the controller if the parameters differ). All or
-    /// nothing: the snapshot is checked first (it may come from untrusted bytes): finite times,
-    /// a tick count that agrees with them, finite outputs with τ within the effort limits, and a
-    /// controller state the core accepts; on any error the model is unchanged.
+    /// nothing: the snapshot is checked first (it may come from untrusted bytes): an experiment
+    /// [`Experiment::validate`] accepts, a tick count that agrees with it, finite outputs with τ
+    /// within the effort limits, and a controller state the core accepts; on any error the model
+    /// is unchanged.
     pub fn restore(&mut self, s: &ModelSnapshot) -> Result<(), ModelError> {
         let bad = |what: String| Err(ModelError::Invalid(format!("snapshot: {what}")));
+        if let Err(e) = s.experiment.validate() {
+            return bad(e);
+        }
+        let (time, start) = (s.experiment.time(), s.experiment.start);
         if s.controller.is_none() {
             // Before initialization ended: parameters and inputs are anything the importer
             // set (checked when initialization ends), time and outputs are at their starts.
-            if !(s.time.is_finite() && s.start_time.is_finite() && s.ticks == 0) {
+            if !(time == start && s.ticks == 0) {
                 return bad(format!(
-                    "before initialization: expected finite times and 0 control ticks, received {} s, {} s and {} ticks",
-                    s.time, s.start_time, s.ticks
+                    "before initialization: expected the clock at the start time and 0 control ticks, received {time} s, {start} s and {} ticks",
+                    s.ticks
                 ));
             }
             if s.outputs != Outputs::default() {
@@ -879,18 +891,12 @@ impl ModelInstance {
                 "control_period must be finite and > 0, received {dt}"
             ));
         }
-        if !(s.time.is_finite() && s.start_time.is_finite() && s.time >= s.start_time) {
-            return bad(format!(
-                "time {} and start time {} must be finite, time >= start time",
-                s.time, s.start_time
-            ));
-        }
         // After a step [t, t + h) the ticks run are those at start + k·dt < t + h.
-        let expected = (s.time - s.start_time) / dt;
+        let expected = (time - start) / dt;
         if s.ticks >= 1 << 53 || (s.ticks as f64 - expected).abs() > 1.0 + 1e-9 * expected {
             return bad(format!(
-                "{} control ticks do not agree with time {} since {} at {dt} s",
-                s.ticks, s.time, s.start_time
+                "{} control ticks do not agree with time {time} since {start} at {dt} s",
+                s.ticks
             ));
         }
         let o = &s.outputs;
@@ -945,8 +951,7 @@ impl ModelInstance {
     }
 
     fn assign(&mut self, s: &ModelSnapshot) {
-        self.time = s.time;
-        self.start_time = s.start_time;
+        self.experiment = s.experiment;
         self.ticks = s.ticks;
         self.parameters = s.parameters.clone();
         self.inputs = s.inputs.clone();
@@ -1072,7 +1077,7 @@ mod tests {
 
     fn ready() -> ModelInstance {
         let mut m = ModelInstance::new(Some(crate::tests::resources()));
-        m.exit_initialization(0.0)
+        m.exit_initialization()
             .expect("default parameters are valid");
         m
     }
@@ -1164,7 +1169,7 @@ mod tests {
             })
         ));
         assert!(m.set_boolean(Vr::Preconfigure as u32, true).is_ok());
-        m.exit_initialization(0.0).unwrap();
+        m.exit_initialization().unwrap();
         assert!(matches!(
             m.set_real(Vr::Alpha as u32, 0.7),
             Err(ModelError::NotSettable { name: "alpha", .. })
@@ -1177,11 +1182,11 @@ mod tests {
     fn bad_parameters_fail_initialization_with_the_reason() {
         let mut m = ModelInstance::new(Some(crate::tests::resources()));
         m.set_integer(Vr::Gains as u32, 7).unwrap();
-        let e = m.exit_initialization(0.0).unwrap_err();
+        let e = m.exit_initialization().unwrap_err();
         assert!(e.to_string().contains("received 7"), "{e}");
         let mut m = ModelInstance::new(Some(crate::tests::resources()));
         m.set_real(Vr::ControlPeriod as u32, -1.0).unwrap();
-        assert!(m.exit_initialization(0.0).is_err());
+        assert!(m.exit_initialization().is_err());
         assert!(!m.initialized());
     }
 
@@ -1207,7 +1212,7 @@ mod tests {
         // Non-finite inputs at the end of initialization are refused with the reason.
         let mut bad = ModelInstance::new(Some(crate::tests::resources()));
         bad.set_real(Vr::Q2 as u32, f64::NAN).unwrap();
-        let e = bad.exit_initialization(0.0).unwrap_err().to_string();
+        let e = bad.exit_initialization().unwrap_err().to_string();
         assert!(e.contains("inputs at the end of initialization"), "{e}");
     }
 
@@ -1220,12 +1225,12 @@ mod tests {
             crate::tests::resources().join("panda.urdf")
         );
         m.set_string(Vr::Urdf as u32, "missing.urdf").unwrap();
-        let e = m.exit_initialization(0.0).unwrap_err().to_string();
+        let e = m.exit_initialization().unwrap_err().to_string();
         assert!(e.contains("missing.urdf"), "{e}");
         // Issue 9, item 10: without resources the shipped urdf is the built-in copy...
         for resources in [None, Some(PathBuf::from("/nonexistent/resources"))] {
             let mut m = ModelInstance::new(resources);
-            m.exit_initialization(0.0).unwrap();
+            m.exit_initialization().unwrap();
             assert_eq!(tau(&mut m), {
                 let mut r = ready();
                 tau(&mut r)
@@ -1234,12 +1239,12 @@ mod tests {
         // ...but another relative urdf needs them.
         let mut m = ModelInstance::new(None);
         m.set_string(Vr::Urdf as u32, "other.urdf").unwrap();
-        let e = m.exit_initialization(0.0).unwrap_err().to_string();
+        let e = m.exit_initialization().unwrap_err().to_string();
         assert!(e.contains("resources directory"), "{e}");
         let absolute = crate::tests::resources().join("panda.urdf");
         m.set_string(Vr::Urdf as u32, absolute.to_str().unwrap())
             .unwrap();
-        m.exit_initialization(0.0).unwrap();
+        m.exit_initialization().unwrap();
         assert!(matches!(
             m.set_string(Vr::Urdf as u32, "other.urdf"),
             Err(ModelError::NotSettable { name: "urdf", .. })
@@ -1253,7 +1258,7 @@ mod tests {
             let mut m = ModelInstance::new(Some(crate::tests::resources()));
             m.set_integer(Vr::Gains as u32, gains).unwrap();
             m.set_real(Vr::Stiffness1 as u32, kp1).unwrap();
-            m.exit_initialization(0.0)?;
+            m.exit_initialization()?;
             // Joint 1 held 0.02 rad away from where it started (0.3 s, past the rate limit's
             // transient): the stiffness shows in τ₁.
             m.set_real(Vr::Q1 as u32, 0.02).unwrap();
@@ -1400,10 +1405,17 @@ mod tests {
                 "ticks and start",
                 Box::new(|v| {
                     v["ticks"] = u64::MAX.into();
-                    v["start_time"] = (-(u64::MAX as f64) * 0.001).into();
+                    v["experiment"]["start"] = (-(u64::MAX as f64) * 0.001).into();
                 }),
             ),
-            ("time before start", Box::new(|v| v["time"] = (-1.0).into())),
+            (
+                "time before start",
+                Box::new(|v| v["experiment"]["clock"]["base"] = (-1.0).into()),
+            ),
+            (
+                "stop before start",
+                Box::new(|v| v["experiment"]["stop"] = (-1.0).into()),
+            ),
             (
                 "control period",
                 Box::new(|v| v["parameters"]["control_period"] = 0.0.into()),

@@ -794,7 +794,7 @@ def test_deserialize_garbage(fmu: Binding) -> None:
         (good[: len(good) // 2], "FMU state:"),
         (good[:-1] + b"!", "FMU state:"),
         (text.replace(guid, "{00000000-0000-0000-0000-000000000000}").encode(), "FMU state: expected GUID"),
-        (text.replace("preimpact-fmu-state/1", "other/9").encode(), "FMU state: expected format preimpact-fmu-state/1"),
+        (text.replace("preimpact-fmu-state/2", "other/9").encode(), "FMU state: expected format preimpact-fmu-state/2"),
         (text.replace('"clock"', '"clock2"').encode(), "FMU state:"),
         (b"\xff\xfe" + good, "FMU state:"),
     ]

@@ -125,10 +125,7 @@ impl Experiment {
         }
         if let Some(stop) = self.stop {
             if expected + h > stop && !is_close(expected + h, stop) {
-                return Err(format!(
-                    "step to {} passes stopTime = {stop}",
-                    expected + h
-                ));
+                return Err(format!("step to {} passes stopTime = {stop}", expected + h));
             }
         }
         Ok(())
@@ -190,14 +187,20 @@ mod tests {
     fn restored_experiments_are_validated() {
         let good = Experiment::new(1.0, Some(2.0)).unwrap();
         assert_eq!(good.validate(), Ok(()));
-        let cases = [
-            Experiment { start: f64::NAN, ..good },
-            Experiment { stop: Some(0.5), ..good },
-            Experiment { clock: Clock::start(0.5), ..good },
-            Experiment { clock: Clock { base: 1.0, h: -1.0, n: 1 }, ..good },
-            Experiment { clock: Clock { base: 1.0, h: 1e-3, n: 1 << 53 }, ..good },
-            Experiment { clock: Clock { base: 1.0, h: f64::MAX, n: 3 }, ..good },
-        ];
+        let clock = |base, h, n| Experiment {
+            clock: Clock { base, h, n },
+            ..good
+        };
+        let mut cases = vec![clock(0.5, 0.0, 0), clock(1.0, -1.0, 1)];
+        cases.extend([clock(1.0, 1e-3, 1 << 53), clock(1.0, f64::MAX, 3)]);
+        cases.push(Experiment {
+            start: f64::NAN,
+            ..good
+        });
+        cases.push(Experiment {
+            stop: Some(0.5),
+            ..good
+        });
         for e in cases {
             assert!(e.validate().is_err(), "{e:?}");
         }

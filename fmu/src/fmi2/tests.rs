@@ -1,7 +1,7 @@
 //! The FMI 2.0 entry points called directly, in legal and illegal orders (STYLE.md item 15).
 
 use super::*;
-use crate::instance::is_close;
+use crate::clock::is_close;
 use crate::variables::{guid, Vr, COUNT};
 use std::ffi::{CStr, CString};
 use std::ptr::{null, null_mut};

@@ -889,12 +889,12 @@ def sensitivity(a: argparse.Namespace) -> int:
         ),
     ]
     print("[sensitivity] calibration in the nominal scene ...", flush=True)
-    identified = calibrate(out / "calibration", exp, nominal, a.gains, short=False)
-    material = material_of(identified)
-    materials = {TABLE_FRICTION: material}
+    identified = {TABLE_FRICTION: calibrate(out / "calibration", exp, nominal, a.gains, short=False)}
     for mu in sorted({v.friction for v in variants} - {TABLE_FRICTION}):
         print(f"[sensitivity] calibration in the nominal scene for a controller that assumes μ = {mu} ...", flush=True)
-        materials[mu] = material_of(calibrate(out / f"calibration_mu{mu:g}", exp, nominal, a.gains, False, mu))
+        identified[mu] = calibrate(out / f"calibration_mu{mu:g}", exp, nominal, a.gains, False, mu)
+    materials = {mu: material_of(i) for mu, i in identified.items()}
+    material = materials[TABLE_FRICTION]
     # Per phase three 20 N and three 30 N impacts (repeated, so that the table shows their scatter), each request
     # after the previous one's last retreat (a 3 s move, three impacts 3 s apart); t_m between the phases.
     schedule = Schedule(
@@ -916,20 +916,29 @@ def sensitivity(a: argparse.Namespace) -> int:
         run = run_file(d / "run.json", exp.payload_kg, v.plant, materials[v.friction], a.gains, schedule, v.extra)
         phases = analyse(closed_loop(d, run, v.plant), schedule, limits)
         rows.append((v, phases))
+
+    def calibrated(mu: float) -> str:
+        m, i = materials[mu], identified[mu]
+        return (
+            f"e = {m.restitution:.4f}, T0 = {1e3 * m.effective_duration:.3f} ms, mass exponent {m.mass_exponent:.3f} "
+            f"(± {i['mass_exponent_std_error']:.2f}), speed exponent {m.speed_exponent:.3f}, fit RMS "
+            f"{100 * i['duration_fit_rms']:.1f} %"
+        )
+
+    others = "; ".join(f"assuming μ = {mu:g}: {calibrated(mu)}" for mu in sorted(materials) if mu != TABLE_FRICTION)
     lines = [
         "# Sensitivity of experiment 1 (MuJoCo) to what the controller does not know",
         "",
-        f"The controller keeps the nominal calibration (e = {material.restitution:.4f}, T0 = "
-        f"{1e3 * material.effective_duration:.3f} ms, mass exponent {material.mass_exponent:.3f}, speed exponent "
-        f"{material.speed_exponent:.3f}, friction μ = {material.friction:g} as the scene's) and payload "
-        f"{exp.payload_kg} kg; the simulator changes. Per phase three 20 N and three 30 N impacts. The last rows keep "
-        "the scene and change the controller instead: the impact-load measure at level 2; eq. 5's damping sampled "
-        "explicitly; a frictionless impact model (the paper's eq. 10), calibrated so, whose m_eff is 1/(n̂ᵀΩn̂) where "
-        "the others use the sticking impact's n̂ᵀΩ⁻¹n̂.",
+        f"The controller keeps the nominal calibration ({calibrated(TABLE_FRICTION)}, friction μ = "
+        f"{material.friction:g} as the scene's) and payload {exp.payload_kg} kg; the simulator changes. Per phase "
+        "three 20 N and three 30 N impacts. The last rows keep the scene and change the controller instead: the "
+        "impact-load measure at level 2; eq. 5's damping sampled explicitly; a frictionless impact model (the "
+        "paper's eq. 10), whose m_eff is 1/(n̂ᵀΩn̂) where the others use the sticking impact's n̂ᵀΩ⁻¹n̂, with its own "
+        f"calibration in the same scene ({others}).",
         "",
         "| variant | simulator | phase | peak / desired [N] | force error [%] | peak abs τ2 | peak abs τ3 "
-        "| own abs τ2 per newton [N·m/N] | m_eff [kg] | w at contact |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| own abs τ2 per newton [N·m/N] | largest own load / limit per newton [1/kN] | m_eff [kg] | w at contact |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for v, phases in rows:
         for name, p in phases.items():
@@ -939,11 +948,13 @@ def sensitivity(a: argparse.Namespace) -> int:
                 f"{100 * (e['peak_force_N'] - e['desired_force_N']) / e['desired_force_N']:+.1f}" for e in imps
             )
             per_n = impacts_mean(p, "tau_impact_peak", 1)
+            # What the impact-load measure lowers: the most loaded joint relative to its limit, per newton.
+            worst = np.mean([max(np.asarray(e["tau_impact_peak"]) / limits) / e["peak_force_N"] for e in imps])
             m_eff = impacts_mean(p, "m_eff_kg")
             w = impacts_mean(p, "w_at_contact")
             lines.append(
                 f"| {v.name} | {v.what} | {name} | {forces} | {errors} | {p['peak_abs_tau'][1]:.2f} | "
-                f"{p['peak_abs_tau'][2]:.2f} | {per_n:.4f} | {m_eff:.3f} | {w:.4g} |"
+                f"{p['peak_abs_tau'][2]:.2f} | {per_n:.4f} | {1e3 * worst:.3f} | {m_eff:.3f} | {w:.4g} |"
             )
     lines += ["", "Regenerate: `python -m preimpact_nodes.experiment sensitivity`.", ""]
     (a.out / "sensitivity.md").write_text("\n".join(lines))

@@ -76,6 +76,22 @@ def _stop(popen: subprocess.Popen[bytes]) -> None:
             popen.wait(10)
 
 
+@dataclass(frozen=True)
+class Topology:
+    """Where the loop's processes meet. The default (`endpoint` None): the bridge listens on a free tcp port of
+    127.0.0.1 and the nodes connect to it, all with `zenoh_config`. With a router (preimpact_nodes.deploy),
+    `bridge_listens` is False and both sides connect to `endpoint` with their own configurations; the
+    prefixes run a side elsewhere (e.g. `ip netns exec NAME`)."""
+
+    endpoint: str | None = None
+    bridge_listens: bool = True
+    bridge_config: Path | None = None
+    node_config: Path | None = None
+    bridge_prefix: tuple[str, ...] = ()
+    node_prefix: tuple[str, ...] = ()
+    node_configs: dict[str, Path] = field(default_factory=dict)  # per robot, over `node_config`
+
+
 def run_loop(
     run_file: Path,
     node: str,
@@ -86,6 +102,7 @@ def run_loop(
     timeout_s: float = 600.0,
     env: dict[str, str] | None = None,
     bridge_args: Sequence[str] = (),
+    topology: Topology = Topology(),
 ) -> LoopResult:
     """Runs the loop of `run_file` against `node` (a module of this package) and returns what it left."""
     bridge = bridge or default_bridge()
@@ -94,17 +111,19 @@ def run_loop(
     run = json.loads(run_file.read_text())
     robots = [str(r["id"]) for r in run.get("robots", [])]
     out.mkdir(parents=True, exist_ok=True)
-    port = free_port()
-    endpoint = f"tcp/127.0.0.1:{port}"
+    endpoint = topology.endpoint or f"tcp/127.0.0.1:{free_port()}"
+    bridge_config = topology.bridge_config or zenoh_config
     full_env = {**os.environ, **(env or {})}
     stats_json = out / "bridge-stats.json"
     started: list[subprocess.Popen[bytes]] = []
     t0 = time.monotonic()
     try:
         with (out / "bridge.log").open("wb") as err:
+            side = "--listen" if topology.bridge_listens else "--connect"
             b = subprocess.Popen(
-                [str(bridge), "run", "--run-file", str(run_file), "--zenoh-config", str(zenoh_config)]
-                + ["--listen", endpoint, "--stats-json", str(stats_json), *bridge_args],
+                [*topology.bridge_prefix, str(bridge), "run", "--run-file", str(run_file)]
+                + ["--zenoh-config", str(bridge_config), side, endpoint, "--stats-json", str(stats_json)]
+                + list(bridge_args),
                 stdout=subprocess.DEVNULL,
                 stderr=err,
                 env=full_env,
@@ -112,8 +131,10 @@ def run_loop(
         started.append(b)
         nodes: dict[str, subprocess.Popen[bytes]] = {}
         for rid in robots:
-            args = [sys.executable, "-m", f"preimpact_nodes.{node}", "--robot", rid, "--connect", endpoint]
-            args += ["--zenoh-config", str(zenoh_config), "--runs", "1", "--max-wall-s", str(timeout_s)]
+            config = topology.node_configs.get(rid, topology.node_config or zenoh_config)
+            args = [*topology.node_prefix, sys.executable, "-m", f"preimpact_nodes.{node}", "--robot", rid]
+            args += ["--connect", endpoint, "--zenoh-config", str(config)]
+            args += ["--runs", "1", "--max-wall-s", str(timeout_s)]
             args += ["--log", str(out / f"{rid}.csv"), "--stats-json", str(out / f"{rid}-stats.json"), "--quiet"]
             with (out / f"{rid}.log").open("wb") as err:
                 nodes[rid] = subprocess.Popen([*args, *node_args], stderr=err, env=full_env)

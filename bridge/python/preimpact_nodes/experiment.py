@@ -1,7 +1,8 @@
-"""The paper's experiments 1 and 2 (Sec. IV, Fig. 4–5) in MuJoCo, through preimpact-bridge and PreImpact.fmu.
+"""The paper's experiments 1 and 2 (Sec. IV, Fig. 4–5) in MuJoCo (or Drake), through preimpact-bridge and PreImpact.fmu.
 
-    python -m preimpact_nodes.experiment run [--out results] [--only experiment_1] [--short]
+    python -m preimpact_nodes.experiment run [--out results] [--only experiment_1] [--short] [--sim mujoco|drake]
     python -m preimpact_nodes.experiment sensitivity [--out results]
+    python -m preimpact_nodes.experiment compare --mujoco DIR --drake DIR [--out FILE]
 
 `run` does, for each experiment (0.75 kg and 1.5 kg rotor):
 1. **calibration** in the same MuJoCo scene and payload, at two postures other than the experiment's
@@ -23,6 +24,11 @@ Before the experiments, `run` also tries the paper's gains (K_qp = 10 I, K_qd = 
 use Franka's example gains (`precise`), and the summary says so with the measured figures. Every loop tells the
 FMU the table's friction (`friction`, so that its impact model uses the sticking impact's normal mass) and samples
 eq. 5's damping implicitly (`gains.damping_discretization`, see `IMPLICIT_DAMPING`).
+
+`run --sim drake` does all of this against the Drake node (drake_node.py: the same scene and scene keys, Drake's
+Kelvin–Voigt contact matching MuJoCo's ω, ζ at its reference effective mass); write it to its own `--out`, e.g.
+`results/drake`. `compare` puts two such runs of the same scenario side by side (tool trajectory, impact forces,
+peak torques) → `--out` (default `<drake dir>/comparison.md`).
 
 `sensitivity` reruns a shortened experiment 1 with the simulator's contact stiffness ±50 %, restitution
 ±0.05 and payload mass ±10 % from what the controller assumes, and at 0.05 ms physics; and with the controller
@@ -76,6 +82,8 @@ IMPACT_CLUSTER_S: Final = 0.3  # touches within this of an impact's first belong
 WINDOW_BEFORE_S: Final = 0.05  # the impact window for peak |τ|: from before the contact ...
 WINDOW_AFTER_S: Final = 0.15  # ... to after it
 GAINS: Final = {"paper": 0, "precise": 1}
+# The simulator nodes `run --sim` can drive: their module and the name the reports give them.
+SIMULATORS: Final = {"mujoco": ("mujoco_node", "MuJoCo"), "drake": ("drake_node", "Drake")}
 # The bench: the node's linear spring-damper contact (ζ = 0.67 for e ≈ 0.22, the paper's wood) with ω = 150 rad/s,
 # i.e. k = m_eff ω² ≈ 1.6e5 N/m for the Panda's ~7 kg along z (a steel rotor on wood; the node's default 400 rad/s
 # is a stiffer table, 1.1e6 N/m, on which 20 N needs a 6 mm/s approach and a 3 cm approach then lasts 11 s).
@@ -185,6 +193,7 @@ class Plant:
     contact_omega: float = TABLE_OMEGA
     contact_zeta: float = CONTACT_ZETA
     physics_dt: float = 1e-4
+    sim: str = "mujoco"  # a key of SIMULATORS
 
 
 def run_file(
@@ -196,7 +205,8 @@ def run_file(
     schedule: Schedule,
     extra: dict[str, Any] | None = None,
 ) -> Path:
-    """Writes a run file for one robot `panda0` against the MuJoCo node (`extra`: more FMU parameters)."""
+    """Writes a run file for one robot `panda0` against the simulator node (`extra`: more FMU parameters); both
+    nodes take the same scene keys."""
     parameters: dict[str, Any] = {
         "payload.mass": payload_kg,
         "payload.com[1]": 0.0,
@@ -248,11 +258,11 @@ class ExperimentError(RuntimeError):
 
 
 def closed_loop(out: Path, run: Path, plant: Plant, timeout_s: float = 900.0) -> Loop:
-    """Runs one bridge + MuJoCo node loop and loads the FMU record and the physics log."""
+    """Runs one bridge + simulator node loop (`plant.sim`) and loads the FMU record and the physics log."""
     physics = out / "physics.csv"
     node_args = [f"--physics-log={physics}", "--physics-log-window-ms=60", f"--physics-dt={plant.physics_dt!r}"]
     result = launch.run_loop(
-        run, "mujoco_node", out, node_args, timeout_s=timeout_s, bridge_args=["--record", str(out)]
+        run, SIMULATORS[plant.sim][0], out, node_args, timeout_s=timeout_s, bridge_args=["--record", str(out)]
     )
     if not result.ok:
         tail = (out / "bridge.log").read_text(errors="replace")[-2000:] if (out / "bridge.log").is_file() else ""
@@ -505,7 +515,7 @@ def impacts_mean(phase: dict[str, Any], key: str, joint: int | None = None) -> f
     return float(np.mean([e[key][joint] / e["peak_force_N"] for e in phase["impacts"]]))
 
 
-def figure(path: Path, loop: Loop, schedule: Schedule, title: str) -> None:
+def figure(path: Path, loop: Loop, schedule: Schedule, title: str, sim_name: str = "MuJoCo") -> None:
     """Fig. 4/5's rows: joint torques; impact force with the desired levels; tool z and its reference; tool z
     velocity and its reference; plus w(t). t_m is marked."""
     import matplotlib
@@ -523,7 +533,7 @@ def figure(path: Path, loop: Loop, schedule: Schedule, title: str) -> None:
     p = loop.physics
     # The physics log holds only the substeps near contacts: plot them as points joined within a contact.
     fn = np.where(p["fn"] > 0, p["fn"], np.nan)
-    ax[1].plot(p["t"], fn, lw=0.8, color="C3", label="normal force (MuJoCo, 0.1 ms)")
+    ax[1].plot(p["t"], fn, lw=0.8, color="C3", label=f"normal force ({sim_name}, 0.1 ms)")
     for f in FORCES:
         ax[1].axhline(f, ls=":", lw=0.8, color="k")
     ax[1].set_ylabel("F [N]")
@@ -557,6 +567,7 @@ def fmt(x: float, digits: int = 2) -> str:
 
 
 def summary_md(summary: dict[str, Any]) -> str:
+    sim_name = str(summary["simulator"]).split(" ", 1)[0]
     ph = summary["phases"]
     wo, wi = ph.get("without"), ph.get("with")
     lines = [f"# {summary['experiment']}: {summary['payload_kg']} kg rotor, {summary['simulator']}", ""]
@@ -616,7 +627,7 @@ def summary_md(summary: dict[str, Any]) -> str:
         "## What agrees, what differs, and why",
         "",
     ]
-    lines += findings(wo, wi)
+    lines += findings(wo, wi, sim_name)
     lines += [
         "",
         "## Impacts",
@@ -633,11 +644,16 @@ def summary_md(summary: dict[str, Any]) -> str:
                 f"{e['w_at_contact']:.4g} | {e['tau_impact_peak'][1]:.2f} / {e['tau_impact_peak'][3]:.2f} | "
                 f"{e['touches']} |"
             )
-    lines += ["", "Regenerate: `python -m preimpact_nodes.experiment run` (the README's main command runs it).", ""]
+    regenerate = (
+        "`python -m preimpact_nodes.experiment run` (the README's main command runs it)."
+        if sim_name == "MuJoCo"
+        else f"`python -m preimpact_nodes.experiment run --sim {sim_name.lower()} --out results/{sim_name.lower()}`."
+    )
+    lines += ["", f"Regenerate: {regenerate}", ""]
     return "\n".join(lines)
 
 
-def findings(wo: dict[str, Any], wi: dict[str, Any]) -> list[str]:
+def findings(wo: dict[str, Any], wi: dict[str, Any], sim_name: str = "MuJoCo") -> list[str]:
     """Plain statements computed from the numbers (no sentence here is fixed in advance)."""
     out = []
     t2 = (wo["peak_abs_tau"][1], wi["peak_abs_tau"][1])
@@ -656,7 +672,7 @@ def findings(wo: dict[str, Any], wi: dict[str, Any]) -> list[str]:
     pn = [impacts_mean(p, "tau_impact_peak", 1) for p in (wo, wi)]
     verdict = "reduces" if j2[1] < j2[0] and pn[1] < pn[0] else "does not reduce"
     out.append(
-        f"- The impact's own load (peak abs(J_vᵀf) per joint, from MuJoCo's contact forces) on joint 2 is "
+        f"- The impact's own load (peak abs(J_vᵀf) per joint, from {sim_name}'s contact forces) on joint 2 is "
         f"{j2[0]:.2f} N·m without and {j2[1]:.2f} N·m with pre-configuration ({pn[0]:.4f} → {pn[1]:.4f} N·m per "
         f"newton); over all joints the mean is {own[0]:.2f} → {own[1]:.2f} N·m. So here pre-configuration "
         f"{verdict} the impact's own load on joint 2; the spread over the joints (coefficient of variation) goes "
@@ -709,10 +725,10 @@ def effort_limits(urdf: Path = DEFAULT_URDF) -> list[float]:
     return limits
 
 
-def gains_check(out: Path, payload_kg: float, material: Material) -> dict[str, Any]:
+def gains_check(out: Path, payload_kg: float, material: Material, sim: str = "mujoco") -> dict[str, Any]:
     """One sequence of three 20 N impacts with the paper's gains and `material` (experiment 1's calibration)."""
     schedule = Schedule([impact(1.0, TARGET, 20.0, 3)], [], 16.0, None)
-    plant = Plant(payload_kg)
+    plant = Plant(payload_kg, sim=sim)
     run = run_file(out / "run.json", payload_kg, plant, material, "paper", schedule)
     loop = closed_loop(out, run, plant)
     rec = loop.record
@@ -732,14 +748,18 @@ def gains_check(out: Path, payload_kg: float, material: Material) -> dict[str, A
         "impacts": len(impacts),
     }
     (out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
-    figure(out / "figure.png", loop, schedule, "The paper's gains in MuJoCo: one sequence of three 20 N impacts")
+    name = SIMULATORS[sim][1]
+    title = f"The paper's gains in {name}: one sequence of three 20 N impacts"
+    figure(out / "figure.png", loop, schedule, title, name)
     return result
 
 
-def run_calibration(out: Path, exp: Experiment, gains: str, short: bool, log: Any = print) -> dict[str, Any]:
+def run_calibration(
+    out: Path, exp: Experiment, gains: str, short: bool, log: Any = print, sim: str = "mujoco"
+) -> dict[str, Any]:
     n = len(calibration_schedule(short).impacts)
     log(f"[{exp.name}] calibration: {n} impacts at two postures (the second pre-configured), several speeds ...")
-    return calibrate(out / "calibration", exp, Plant(exp.payload_kg), gains, short)
+    return calibrate(out / "calibration", exp, Plant(exp.payload_kg, sim=sim), gains, short)
 
 
 def run_experiment(
@@ -750,8 +770,11 @@ def run_experiment(
     note: str,
     identified: dict[str, Any],
     log: Any = print,
+    sim: str = "mujoco",
 ) -> dict[str, Any]:
-    plant = Plant(exp.payload_kg)
+    plant = Plant(exp.payload_kg, sim=sim)
+    sim_name = SIMULATORS[sim][1]
+    fig_number = 4 if exp.name.endswith("1") else 5
     material = material_of(identified)
     log(
         f"[{exp.name}]   e = {material.restitution:.4f}, T0 = {1e3 * material.effective_duration:.3f} ms, "
@@ -766,7 +789,7 @@ def run_experiment(
     summary = {
         "experiment": exp.name,
         "payload_kg": exp.payload_kg,
-        "simulator": "MuJoCo " + mujoco_version() + " through preimpact-bridge (Zenoh) and PreImpact.fmu",
+        "simulator": simulator_description(sim),
         "gains": gains,
         "gains_note": note,
         "restitution_identified": material.restitution,
@@ -797,7 +820,8 @@ def run_experiment(
         out / "figure.png",
         loop,
         schedule,
-        f"{exp.name}: {exp.payload_kg} kg rotor in MuJoCo (cf. the paper's Fig. {4 if exp.name.endswith('1') else 5})",
+        f"{exp.name}: {exp.payload_kg} kg rotor in {sim_name} (cf. the paper's Fig. {fig_number})",
+        sim_name,
     )
     for name, p in phases.items():
         forces = ", ".join(f"{e['peak_force_N']:.1f}/{e['desired_force_N']:.0f}" for e in p["impacts"])
@@ -812,6 +836,20 @@ def mujoco_version() -> str:
     return str(mujoco.__version__)
 
 
+def simulator_description(sim: str) -> str:
+    """The summary's `simulator` line; it starts with the simulator's name (summary_md reads it back)."""
+    if sim == "mujoco":
+        return "MuJoCo " + mujoco_version() + " through preimpact-bridge (Zenoh) and PreImpact.fmu"
+    from importlib.metadata import version
+
+    from .drake_node import APPROXIMATION, M_REF
+
+    return (
+        f"Drake {version('drake')} (discrete MultibodyPlant, {APPROXIMATION.upper()} point contact at 0.1 ms, "
+        f"ω and ζ of the table at m_eff = {M_REF:g} kg) through preimpact-bridge (Zenoh) and PreImpact.fmu"
+    )
+
+
 def run_main(a: argparse.Namespace) -> int:
     t0 = time.monotonic()
     note = gains_note(None)
@@ -820,17 +858,17 @@ def run_main(a: argparse.Namespace) -> int:
         if a.only and exp.name not in a.only:
             continue
         out = a.out / exp.name
-        identified = run_calibration(out, exp, a.gains, a.short, log)
+        identified = run_calibration(out, exp, a.gains, a.short, log, a.sim)
         if exp is EXPERIMENTS[0] and not a.short and a.gains == "precise" and not a.skip_gains_check:
             log("[gains_check] the paper's gains on one sequence of three 20 N impacts, experiment 1's map ...")
-            check = gains_check(a.out / "gains_check", exp.payload_kg, material_of(identified))
+            check = gains_check(a.out / "gains_check", exp.payload_kg, material_of(identified), a.sim)
             note = gains_note(check)
             peaks = ", ".join(f"{p:.1f}" for p in check["peaks"])
             log(
                 f"[gains_check]   tool z RMS {1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned approach "
                 f"speed {check['speed_ratio']:.2f}, {check['impacts']} impacts, peaks {peaks} N"
             )
-        run_experiment(out, exp, a.gains, a.short, note, identified, log)
+        run_experiment(out, exp, a.gains, a.short, note, identified, log, a.sim)
     print(f"done in {time.monotonic() - t0:.0f} s", flush=True)
     return 0
 
@@ -962,6 +1000,135 @@ def sensitivity(a: argparse.Namespace) -> int:
     return 0
 
 
+# -- MuJoCo vs Drake ---------------------------------------------------------------------------------------
+FREE_MOTION_S: Final = 4.0  # the first request's 3 s move to the pre-impact pose ends by then: same plan in both
+
+
+def trajectory_difference(a: dict[str, Array], b: dict[str, Array]) -> dict[str, float]:
+    """Tool position of two FMU records (bridge --record, same step) compared on their common steps, m."""
+    n = min(len(a["t"]), len(b["t"]))
+    if n == 0 or not np.array_equal(a["t"][:n], b["t"][:n]):
+        raise ExperimentError("the two records do not share their time steps")
+    pa = np.stack([a[f"tool.position[{i}]"][:n] for i in (1, 2, 3)], axis=1)
+    pb = np.stack([b[f"tool.position[{i}]"][:n] for i in (1, 2, 3)], axis=1)
+    d = np.linalg.norm(pa - pb, axis=1)
+    free = a["t"][:n] < FREE_MOTION_S
+    return {
+        "duration_s": float(a["t"][n - 1]),
+        "rms_m": float(np.sqrt(np.mean(d**2))),
+        "max_m": float(d.max()),
+        "max_z_m": float(np.abs(pa[:, 2] - pb[:, 2]).max()),
+        "free_motion_max_m": float(d[free].max()) if free.any() else math.nan,
+    }
+
+
+def compare(mujoco_dir: Path, drake_dir: Path) -> str:
+    """The report of `compare`: per experiment present in both directories, the calibrations, the tool trajectory
+    difference (when both FMU records are there), every impact's force and the phases' peak torques."""
+    lines = [
+        "# MuJoCo vs Drake on the same scenario",
+        "",
+        f"MuJoCo: `{mujoco_dir}`; Drake: `{drake_dir}`. Same run files (schedule, targets, gains, scene keys); each "
+        "simulator calibrated its own e and force map (`preimpact identify`), as the pipeline does.",
+        "",
+    ]
+    found = 0
+    for exp in EXPERIMENTS:
+        sm, sd = (d / exp.name / "summary.json" for d in (mujoco_dir, drake_dir))
+        if not (sm.is_file() and sd.is_file()):
+            continue
+        found += 1
+        m, d = json.loads(sm.read_text()), json.loads(sd.read_text())
+        lines += [
+            f"## {exp.name} ({exp.payload_kg} kg)",
+            "",
+            f"- MuJoCo: {m['simulator']}",
+            f"- Drake: {d['simulator']}",
+        ]
+        for name, s in (("MuJoCo", m), ("Drake", d)):
+            mp = s["map"]
+            lines.append(
+                f"- {name} calibration: e = {s['restitution_identified']:.3f}, "
+                f"T0 = {1e3 * mp['effective_duration']:.3f} ms, mass exponent {mp['mass_exponent']:.3f}, "
+                f"speed exponent {mp['speed_exponent']:.3f}; loop "
+                f"{s['loop_wall_s']:.0f} s wall"
+            )
+        rm, rd = (x / exp.name / "panda0.fmu.csv" for x in (mujoco_dir, drake_dir))
+        if rm.is_file() and rd.is_file():
+            tr = trajectory_difference(read_record(rm), read_record(rd))
+            lines.append(
+                f"- Tool trajectory (FMU records, {tr['duration_s']:.1f} s): |Δp| RMS {1e3 * tr['rms_m']:.3f} mm, max "
+                f"{1e3 * tr['max_m']:.3f} mm (z {1e3 * tr['max_z_m']:.3f} mm); in the first move to the pre-impact "
+                f"pose (t < {FREE_MOTION_S:g} s) max {1e3 * tr['free_motion_max_m']:.4f} mm"
+            )
+        else:
+            lines.append("- Tool trajectory: no FMU record in one of the directories (panda0.fmu.csv)")
+        lines += [
+            "",
+            "| phase | # | desired [N] | MuJoCo peak [N] | Drake peak [N] | MuJoCo t [s] | Drake t [s] "
+            "| MuJoCo / Drake v [mm/s] | MuJoCo / Drake e | MuJoCo / Drake own abs τ2 [N·m] |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for phase in ("without", "with"):
+            im = m["phases"].get(phase, {}).get("impacts", [])
+            id_ = d["phases"].get(phase, {}).get("impacts", [])
+            for i in range(max(len(im), len(id_))):
+                a = im[i] if i < len(im) else None
+                b = id_[i] if i < len(id_) else None
+
+                def g(e: dict[str, Any] | None, key: str, scale: float = 1.0, digits: int = 2) -> str:
+                    return "—" if e is None else fmt(scale * float(e[key]), digits)
+
+                def own(e: dict[str, Any] | None) -> str:
+                    return "—" if e is None else fmt(float(e["tau_impact_peak"][1]))
+
+                desired = (a or b or {}).get("desired_force_N", math.nan)
+                lines.append(
+                    f"| {phase} | {i + 1} | {desired:.0f} | {g(a, 'peak_force_N')} | {g(b, 'peak_force_N')} "
+                    f"| {g(a, 't_s', 1.0, 3)} | {g(b, 't_s', 1.0, 3)} | {g(a, 'approach_speed_mps', 1e3)} / "
+                    f"{g(b, 'approach_speed_mps', 1e3)} | {g(a, 'restitution', 1.0, 3)} / "
+                    f"{g(b, 'restitution', 1.0, 3)} | {own(a)} / {own(b)} |"
+                )
+        lines += [
+            "",
+            "| phase | force error mean / worst, MuJoCo [%] | Drake [%] | peak abs τ1..τ7 over the impact windows, "
+            "MuJoCo [N·m] | Drake [N·m] |",
+            "|---|---|---|---|---|",
+        ]
+        for phase in ("without", "with"):
+            pm, pd = m["phases"].get(phase), d["phases"].get(phase)
+            if pm is None or pd is None:
+                continue
+
+            def err(p: dict[str, Any]) -> str:
+                e = 100.0 * np.asarray(p["force_error_rel"])
+                return f"{e.mean():.1f} / {e.max():.1f}"
+
+            def taus(p: dict[str, Any]) -> str:
+                return ", ".join(f"{x:.2f}" for x in p["peak_abs_tau"])
+
+            lines.append(f"| {phase} | {err(pm)} | {err(pd)} | {taus(pm)} | {taus(pd)} |")
+        lines.append("")
+    if not found:
+        raise ExperimentError(f"no experiment has a summary.json in both {mujoco_dir} and {drake_dir}")
+    lines += [
+        "Regenerate: `python -m preimpact_nodes.experiment compare --mujoco DIR --drake DIR` after `run` and "
+        "`run --sim drake` into those directories.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def compare_main(a: argparse.Namespace) -> int:
+    report = compare(a.mujoco, a.drake)
+    out: Path = a.out or a.drake / "comparison.md"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(report)
+    print(report, flush=True)
+    print(f"wrote {out}", flush=True)
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
@@ -971,6 +1138,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--short", action="store_true", help="one impact per phase and a short calibration (the test)")
     r.add_argument("--gains", choices=sorted(GAINS), default="precise")
     r.add_argument("--skip-gains-check", action="store_true", help="do not try the paper's gains first")
+    r.add_argument("--sim", choices=sorted(SIMULATORS), default="mujoco", help="the simulator node (default mujoco)")
+    c = sub.add_parser("compare", help="two runs of the same scenario side by side (MuJoCo and Drake)")
+    c.add_argument("--mujoco", type=Path, required=True, help="a `run` --out directory (MuJoCo)")
+    c.add_argument("--drake", type=Path, required=True, help="a `run --sim drake` --out directory")
+    c.add_argument("--out", type=Path, default=None, help="the report (default <drake dir>/comparison.md)")
     s = sub.add_parser("sensitivity", help="simulator parameters unlike the controller's assumptions")
     s.add_argument("--out", type=Path, default=ROOT / "results")
     s.add_argument("--gains", choices=sorted(GAINS), default="precise")
@@ -979,6 +1151,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if name not in {e.name for e in EXPERIMENTS}:
             ap.error(f"--only {name}: not one of {', '.join(e.name for e in EXPERIMENTS)}")
     try:
+        if a.command == "compare":
+            return compare_main(a)
         return run_main(a) if a.command == "run" else sensitivity(a)
     except (ExperimentError, OSError, ValueError, KeyError) as e:
         print(f"error: {e}", file=sys.stderr)

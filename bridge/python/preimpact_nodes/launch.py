@@ -191,15 +191,15 @@ def summary(result: LoopResult) -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run-file", type=Path, required=True)
-    ap.add_argument("--node", default="mujoco_node", help="node module: mujoco_node | replay_node")
+    ap.add_argument("--node", default="mujoco_node", help="node module: mujoco_node | drake_node | replay_node")
     ap.add_argument("--node-arg", action="append", default=[], help="an argument for every node (repeatable)")
     ap.add_argument("--out", type=Path, default=Path("bridge-run"), help="logs and statistics go here")
     ap.add_argument("--bridge", type=Path, default=None, help="preimpact-bridge binary")
     ap.add_argument("--zenoh-config", type=Path, default=zconfig.DEFAULT_CONFIG)
     ap.add_argument("--timeout-s", type=float, default=600.0, help="bound of the whole loop")
     a = ap.parse_args(argv)
-    if a.node not in ("mujoco_node", "replay_node"):
-        ap.error(f"--node {a.node}: not a node of this package (mujoco_node, replay_node)")
+    if a.node not in ("mujoco_node", "drake_node", "replay_node"):
+        ap.error(f"--node {a.node}: not a node of this package (mujoco_node, drake_node, replay_node)")
     if not (a.timeout_s > 0):
         ap.error("--timeout-s must be > 0")
     try:

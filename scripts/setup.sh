@@ -7,6 +7,9 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 
 need_apt=()
 command -v cc >/dev/null 2>&1 || need_apt+=(gcc)
+# The deployment tests: network namespaces (ip netns) and the test certificates (scripts/make_certs.sh).
+command -v ip >/dev/null 2>&1 || need_apt+=(iproute2)
+command -v openssl >/dev/null 2>&1 || need_apt+=(openssl)
 # libclang for bindgen: the `fmi` crate (rust-fmi), the FMU's second importer in the tests.
 ls /usr/lib/llvm-*/lib/libclang.so* /usr/lib/x86_64-linux-gnu/libclang*.so* >/dev/null 2>&1 || need_apt+=(libclang-dev)
 command -v cargo >/dev/null 2>&1 || { echo "setup: cargo not found: install a Rust toolchain (rustup) first" >&2; exit 1; }

@@ -56,6 +56,18 @@ class Deployment:
     router_set: tuple[str, ...] = ()  # `--set KEY=JSON5` overrides of the router's configuration
     node_configs: dict[str, Path] = field(default_factory=dict)  # per robot, over `node_config`
 
+    def topology(self) -> launch.Topology:
+        """The bridge's and the nodes' side of it, for `launch.run_loop`: both connect to the router."""
+        return launch.Topology(
+            endpoint=self.endpoint,
+            bridge_listens=False,
+            bridge_config=self.bridge_config,
+            node_config=self.node_config,
+            bridge_prefix=self.bridge_host,
+            node_prefix=self.node_host,
+            node_configs=dict(self.node_configs),
+        )
+
 
 def local(scheme: str = "tcp") -> Deployment:
     """Everything on this host, the router on a free port of 127.0.0.1."""
@@ -120,15 +132,7 @@ def run(
             timeout_s=timeout_s,
             env=env,
             bridge_args=bridge_args,
-            topology=launch.Topology(
-                endpoint=dep.endpoint,
-                bridge_listens=False,
-                bridge_config=dep.bridge_config,
-                node_config=dep.node_config,
-                bridge_prefix=dep.bridge_host,
-                node_prefix=dep.node_host,
-                node_configs=dict(dep.node_configs),
-            ),
+            topology=dep.topology(),
         )
     finally:
         launch._stop(router)

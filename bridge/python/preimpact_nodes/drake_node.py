@@ -22,17 +22,21 @@ Contact model and how e ≈ 0.22 was chosen. SAP's point contact is a linear Kel
 f = k (x + τ ẋ) for a penetration x, that cannot pull (f ≥ 0): for an effective mass m it is the MuJoCo node's
 ẍ = −ω² x − 2 ζ ω ẋ with ω² = k/m and ζ = τ ω / 2. Hunt–Crossley dissipation (the "lagged"/"similar"
 approximations) was not taken: its restitution depends on d·v⁻ (DESIGN.md: e = 0.22 near d·v⁻ ≈ 4.4), so over the
-experiments' 5–20 mm/s approaches e would range over ~0.1–0.45; SAP's restitution does not depend on the speed.
+experiments' 5–20 mm/s approaches one d would give e from ~0.1 to ~0.45; SAP's e does not depend on the speed.
 Unlike MuJoCo's acceleration-based solref, Drake's k is a force per metre, so e and the duration depend on the
-effective mass: the node's scene keys keep MuJoCo's names and meaning *at a reference effective mass*
-`M_REF` = 9 kg (the Panda's tool along z with the rotor: 6.9–11.5 kg at the experiments' postures, DESIGN.md):
-k = M_REF ω², τ = 2 ζ_D / ω. ζ_D = `CONTACT_ZETA` (0.67, MuJoCo's) was measured to give e = 0.22 for the free
-drop of a body of M_REF (`calibration_drop`, tests/python/test_nodes_drake.py; SAP's implicit step adds no
-measurable damping at these ω·Δt ≤ 0.04). At 6.9 and 11.5 kg the same contact gives e ≈ 0.25 and 0.19 (ζ scales
-with 1/√m); the experiments identify e in closed loop anyway. Both geometries of a contact carry the same
-properties: Drake combines stiffnesses in series and relaxation times ... so each geometry gets 2k and τ/2
-(`contact_properties`), and the pair sees k and τ; the calibration drop checks the result, not the rule.
-Friction μ = `TABLE_FRICTION` on both (Drake's combination 2 μ₁μ₂/(μ₁+μ₂) keeps it).
+effective mass: the node's scene keys keep the MuJoCo node's names (`contact_omega`, `contact_zeta`) and their
+meaning *at a reference effective mass* `M_REF` = 9 kg (the Panda's tool along z with the rotor: 6.9–11.5 kg at
+the experiments' postures, DESIGN.md): k = M_REF ω², τ = 2 ζ / ω. With MuJoCo's ζ = 0.67 (`CONTACT_ZETA`, chosen
+there for e = 0.22) the calibration drop — a free body of M_REF, the rotor's crowned face down, onto the table,
+gravity off — measured e = 0.211 at ω = 400 rad/s (the default: k = 1.44e6 N/m, τ = 3.35 ms; contact 5.7 ms) and
+0.217 at the experiments' 150 rad/s (k = 2.0e5 N/m, τ = 8.9 ms), the same at 0.01 and 0.1 m/s, and within 0.001
+of the MuJoCo node's drop of the same mass (tests/python/test_nodes_drake.py checks all of it); ζ = 0.646 would
+give 0.220 exactly at 400 rad/s, and ζ was left at MuJoCo's so that one scene means one contact in both. At 6.9
+and 11.5 kg the same contact gives e = 0.18 and 0.24 (ζ ∝ 1/√m); the experiments identify e in closed loop anyway.
+Both geometries of a contact carry the same properties, stiffness 2k and relaxation time τ/2 each
+(`contact_properties`): Drake puts the stiffnesses in series and adds the relaxation times, so the pair sees k
+and τ — the drop's agreement with MuJoCo's in e, duration and peak is the check of that rule. Friction
+μ = `TABLE_FRICTION` on both (Drake's combination 2 μ₁μ₂/(μ₁+μ₂) keeps it).
 """
 
 from __future__ import annotations

@@ -407,7 +407,10 @@ class DrakePlant:
             t_before = self._n * dt
             vz = float(plant.EvalBodySpatialVelocityInWorld(pc, self.scene.tool).translational()[2]) if logging else 0.0
             # Half a step past the n-th update's time: the float event times never round the wrong way.
-            sim.AdvanceTo((self._n + 0.5) * dt)
+            try:
+                sim.AdvanceTo((self._n + 0.5) * dt)
+            except RuntimeError as e:  # e.g. SAP's solver failing to converge: the run cannot go on
+                raise PhysicsError(f"Drake: {e}") from e
             self._n += 1
             # The sampled ContactResults: those of the step just taken, from its start state (at t_before).
             self._read_contacts(logging)

@@ -294,3 +294,50 @@ def test_closed_loop_impact_through_the_bridge(procs: Procs, tmp_path: Path) -> 
     assert contact[-1] < steps - 500, "the planner retreats after the impact"
     rtf = sim["real_time_factor"]
     print(f"Drake closed loop: contact at k = {contact[0]}..{contact[-1]}, peak {peak:.1f} N, rtf {rtf:.2f}")
+
+
+def _fake_run(root: Path, sim: str, peaks: list[float], dz: float) -> None:
+    """A `run` output directory for experiment_1 with the fields `compare` reads, and an FMU record whose tool z
+    is offset by `dz` after t = 5 s."""
+    out = root / "experiment_1"
+    out.mkdir(parents=True)
+    impacts = [
+        {
+            "t_s": 5.0 + i,
+            "desired_force_N": 20.0,
+            "peak_force_N": f,
+            "approach_speed_mps": 0.01,
+            "restitution": 0.22,
+            "tau_impact_peak": [0.0, 8.0, 0.0, 4.0, 0.0, 0.0, 0.0],
+        }
+        for i, f in enumerate(peaks)
+    ]
+    phase = {"impacts": impacts, "force_error_rel": [abs(f - 20.0) / 20.0 for f in peaks], "peak_abs_tau": [1.0] * 7}
+    summary = {
+        "simulator": f"{sim} x.y through preimpact-bridge",
+        "restitution_identified": 0.25,
+        "map": {"effective_duration": 0.006, "mass_exponent": -0.1, "speed_exponent": -0.05},
+        "loop_wall_s": 90.0,
+        "phases": {"without": phase, "with": phase},
+    }
+    (out / "summary.json").write_text(json.dumps(summary))
+    t = np.arange(10_000) * 1e-3
+    z = 0.2 + np.where(t >= 5.0, dz, 0.0)
+    rows = np.stack([t, np.full_like(t, 0.5), np.zeros_like(t), z], axis=1)
+    head = "t,tool.position[1],tool.position[2],tool.position[3]"
+    np.savetxt(out / "panda0.fmu.csv", rows, delimiter=",", header=head, comments="", fmt="%.17g")
+
+
+def test_compare_reports_both_runs_side_by_side(tmp_path: Path) -> None:
+    """`experiment compare`: the tool trajectory difference (here 2 mm in z after 5 s, none before), every impact's
+    peak from both runs, and the phases' force errors; a directory pair without a common experiment is an error."""
+    from preimpact_nodes import experiment
+
+    _fake_run(tmp_path / "m", "MuJoCo", [19.9, 20.4], 0.0)
+    _fake_run(tmp_path / "d", "Drake", [21.0, 18.0], 0.002)
+    report = experiment.compare(tmp_path / "m", tmp_path / "d")
+    assert "max 2.000 mm (z 2.000 mm)" in report and "(t < 4 s) max 0.0000 mm" in report, report
+    assert "| without | 1 | 20 | 19.90 | 21.00 |" in report and "| with | 2 | 20 | 20.40 | 18.00 |" in report, report
+    assert "| without | 1.2 / 2.0 | 7.5 / 10.0 |" in report, report
+    with pytest.raises(experiment.ExperimentError, match="no experiment"):
+        experiment.compare(tmp_path / "m", tmp_path / "nothing")

@@ -262,38 +262,61 @@ PAYLOAD: dict[str, Any] = {
 
 
 def test_closed_loop_impact_through_the_bridge(procs: Procs, tmp_path: Path) -> None:
-    """preimpact-bridge + PreImpact.fmu against the Drake node, one 20 N impact requested at t = 1 s on the table
-    (the scene of the MuJoCo node's test, tests/python/test_bridge_mujoco.py): every period applied, the rotor
-    touches only after the request, the force is of the request's order, and the planner retreats."""
+    """One preimpact-bridge with PreImpact.fmu serves two robots on the same schedule, one 20 N impact requested at
+    t = 1 s on the table (the MuJoCo node's test scene, tests/python/test_bridge_mujoco.py): `dk` in the Drake node
+    and `mj` in the MuJoCo node, the oracle. In Drake every period is applied, the rotor touches only after the
+    request, the force is of the request's order and the planner retreats; and the two simulators agree: the same
+    joint trajectory up to the first touch (same URDF, rotor and controller), touching within a few ms of each
+    other with peaks within 25 % (the same contact at ~9 kg: drake_node's doc)."""
     port = free_port()
     steps = 6000
     impacts = [{"t": 1.0, "position": [0.5, 0.0, mn.TABLE_TOP], "normal": [0, 0, 1], "force": 20.0, "repetitions": 1}]
-    run = write_run_file(tmp_path, [{"id": "panda0", "parameters": dict(PAYLOAD), "impacts": impacts}], steps)
-    log, stats_path = tmp_path / "node.csv", tmp_path / "node.json"
+    robots = [{"id": rid, "parameters": dict(PAYLOAD), "impacts": impacts} for rid in ("dk", "mj")]
+    run = write_run_file(tmp_path, robots, steps)
+    logs = {rid: tmp_path / f"{rid}.csv" for rid in ("dk", "mj")}
+    stats_paths = {rid: tmp_path / f"{rid}.json" for rid in ("dk", "mj")}
     bridge = procs.start("bridge", bridge_args(run, port))
-    node = procs.start("drake", node_args("drake_node", "panda0", port, log, stats_path, max_wall_s=150))
-    assert node.wait(160) == 0, node.output()
+    nodes = [
+        procs.start(rid, node_args(module, rid, port, logs[rid], stats_paths[rid], max_wall_s=150))
+        for rid, module in (("dk", "drake_node"), ("mj", "mujoco_node"))
+    ]
+    for node in nodes:
+        assert node.wait(160) == 0, node.output()
     assert bridge.wait(30) == 0, bridge.output()
 
-    stats = bridge.stats()["robots"][0]
-    assert stats["result"] == "completed" and stats["steps"] == steps, stats
-    sim = json.loads(stats_path.read_text())
-    assert sim["applied"] == steps and sim["missed"] == 0, sim
-    assert sum(sim["discarded"].values()) == 0, sim
-    rows = read_log(log)
-    assert [int(r["k"]) for r in rows] == list(range(steps))
-    assert all(r["source"] == "command" for r in rows)
-    assert all(finite_within_limits(floats(r, "tau")) for r in rows)
-    contact = [int(r["k"]) for r in rows if int(r["flags"]) & CONTACT]
-    assert contact, "the rotor never touched the table"
-    assert contact[0] > 1000, "no contact before the request"
-    peak = max(float(r["fn_peak"]) for r in rows)
-    state_peak = max(abs(float(r["fz"])) for r in rows)
-    # 20 N requested with the FMU's default map (not identified for this contact): the order of magnitude.
-    assert 5.0 < peak < 150.0 and state_peak <= peak + 1e-9, (peak, state_peak)
-    assert contact[-1] < steps - 500, "the planner retreats after the impact"
-    rtf = sim["real_time_factor"]
-    print(f"Drake closed loop: contact at k = {contact[0]}..{contact[-1]}, peak {peak:.1f} N, rtf {rtf:.2f}")
+    stats = {r["id"]: r for r in bridge.stats()["robots"]}
+    contacts: dict[str, list[int]] = {}
+    peaks: dict[str, float] = {}
+    for rid in ("dk", "mj"):
+        assert stats[rid]["result"] == "completed" and stats[rid]["steps"] == steps, stats
+        sim = json.loads(stats_paths[rid].read_text())
+        assert sim["applied"] == steps and sim["missed"] == 0, sim
+        assert sum(sim["discarded"].values()) == 0, sim
+        rows = read_log(logs[rid])
+        assert [int(r["k"]) for r in rows] == list(range(steps))
+        assert all(r["source"] == "command" for r in rows)
+        assert all(finite_within_limits(floats(r, "tau")) for r in rows)
+        contacts[rid] = [int(r["k"]) for r in rows if int(r["flags"]) & CONTACT]
+        assert contacts[rid], f"{rid}: the rotor never touched the table"
+        assert contacts[rid][0] > 1000, f"{rid}: no contact before the request"
+        assert contacts[rid][-1] < steps - 500, f"{rid}: the planner retreats after the impact"
+        peaks[rid] = max(float(r["fn_peak"]) for r in rows)
+        state_peak = max(abs(float(r["fz"])) for r in rows)
+        # 20 N requested with the FMU's default map (not identified for this contact): the order of magnitude.
+        assert 5.0 < peaks[rid] < 150.0 and state_peak <= peaks[rid] + 1e-9, (rid, peaks[rid], state_peak)
+    dk, mj = (read_log(logs[rid]) for rid in ("dk", "mj"))
+    first = min(contacts["dk"][0], contacts["mj"][0])
+    dq = max(
+        max(abs(a - b) for a, b in zip(floats(x, "q"), floats(y, "q"), strict=True))
+        for x, y in zip(dk[:first], mj[:first], strict=True)
+    )
+    assert dq < 2e-3, f"joint trajectories differ by {dq:.2e} rad before the first touch"
+    assert abs(contacts["dk"][0] - contacts["mj"][0]) <= 10, contacts
+    assert peaks["dk"] == pytest.approx(peaks["mj"], rel=0.25), peaks
+    print(
+        f"closed loop, Drake vs MuJoCo: first touch k = {contacts['dk'][0]} vs {contacts['mj'][0]}, peak "
+        f"{peaks['dk']:.2f} vs {peaks['mj']:.2f} N, max |Δq| before it {dq:.2e} rad"
+    )
 
 
 def _fake_run(root: Path, sim: str, peaks: list[float], dz: float) -> None:

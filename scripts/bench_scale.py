@@ -93,7 +93,8 @@ def table(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         c = r["cost_us"]
         lines.append(
-            f"| {'router' if r['routed'] else 'direct'} | {r['robots']} | {r['rtt_p50_us']:.0f} / {r['rtt_p99_us']:.0f} "
+            f"| {'router' if r['routed'] else 'direct'} | {r['robots']} "
+            f"| {r['rtt_p50_us']:.0f} / {r['rtt_p99_us']:.0f} "
             f"| {r['steps_per_s']:.0f} | {c['physics']:.0f} / {c['wait']:.0f} / {c['node']:.0f} "
             f"| {r['bridge_service_p50_us']:.0f} | {r['cores_busy']:.2f} | {r['missed']} |"
         )

@@ -40,7 +40,9 @@ def test_closed_loop_across_two_hosts_through_a_router(tmp_path: Path) -> None:
     with two_hosts() as hosts:
         # The simulator host reaches the control host only over the veth pair: nothing of the control host
         # is on its loopback.
-        probe = "import socket,sys\ntry: socket.create_connection(('127.0.0.1', %d), 2)\nexcept OSError: sys.exit(3)" % PORT
+        probe = (
+            f"import socket,sys\ntry: socket.create_connection(('127.0.0.1', {PORT}), 2)\nexcept OSError: sys.exit(3)"
+        )
         isolated = subprocess.run([*hosts.on_sim, sys.executable, "-c", probe], timeout=20, check=False)
         dep = deploy.Deployment(
             endpoint=f"tcp/{CTL_ADDR}:{PORT}",
@@ -49,7 +51,12 @@ def test_closed_loop_across_two_hosts_through_a_router(tmp_path: Path) -> None:
             node_host=hosts.on_sim,
         )
         result = deploy.run(
-            dep, run, "mujoco_node", tmp_path / "out", bridge=bridge_bin(), timeout_s=240.0,
+            dep,
+            run,
+            "mujoco_node",
+            tmp_path / "out",
+            bridge=bridge_bin(),
+            timeout_s=240.0,
             bridge_args=["--record", str(record)],
         )
         during = subprocess.run([*hosts.on_sim, sys.executable, "-c", probe], timeout=20, check=False)

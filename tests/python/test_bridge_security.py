@@ -29,6 +29,7 @@ from typing import Any
 
 import pytest
 import zenoh
+
 from preimpact_nodes import deploy, launch
 
 from bridge_support import ROOT, bridge_bin, encode_command, encode_state, floats, read_log, write_run_file
@@ -109,7 +110,9 @@ def test_tls_refuses_plain_tcp_and_untrusted_routers(router: deploy.Deployment, 
         a.close()
         b.close()
     assert "Unable to connect" in refused(deploy.CLIENT_CONFIG, f"tcp/127.0.0.1:{port}")
-    assert "Unable to connect" in refused(certs / "client-tls.json5", ep, root_ca_certificate=str(certs / "rogue-ca.pem"))
+    assert "Unable to connect" in refused(
+        certs / "client-tls.json5", ep, root_ca_certificate=str(certs / "rogue-ca.pem")
+    )
     # The Rust bridge the same: plain tcp to the TLS router is exit status 1 with a message, at once.
     run = write_run_file(tmp_path, [{"id": ROBOT, "parameters": PAYLOAD}], 10)
     args = [str(bridge_bin()), "run", "--run-file", str(run), "--zenoh-config", str(deploy.CLIENT_CONFIG)]

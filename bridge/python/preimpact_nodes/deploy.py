@@ -97,7 +97,9 @@ def start_router(
             if left <= 0 or popen.poll() is not None:
                 launch._stop(popen)
                 detail = log.read_text(errors="replace").strip()[-2000:]
-                raise RouterError(f"router on {dep.endpoint} did not come up: {detail or seen.decode(errors='replace')}")
+                raise RouterError(
+                    f"router on {dep.endpoint} did not come up: {detail or seen.decode(errors='replace')}"
+                )
             if sel.select(min(left, 0.1)):
                 seen += popen.stdout.read() or b""
     finally:

@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         conf = load(args.zenoh_config, args.listen, args.set)
         if '"router"' not in conf.get_json("mode"):
-            raise ValueError(f"{args.zenoh_config or DEFAULT_CONFIG}: mode must be \"router\"")
+            raise ValueError(f'{args.zenoh_config or DEFAULT_CONFIG}: mode must be "router"')
         session = zenoh.open(conf)
     except (ValueError, zenoh.ZError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)

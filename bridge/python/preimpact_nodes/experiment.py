@@ -693,13 +693,13 @@ def findings(wo: dict[str, Any], wi: dict[str, Any], sim_name: str = "MuJoCo") -
     return out
 
 
-def gains_note(check: dict[str, Any] | None) -> str:
+def gains_note(check: dict[str, Any] | None, where: str = "results/gains_check/") -> str:
     if check is None:
         return "The paper's gains were not tried in this run."
     peaks = ", ".join(f"{f:.1f}" for f in check["peaks"])
     return (
         "The paper's gains (K_qp = 10 I, K_qd = 2 I) were tried first on one sequence of three 20 N impacts with "
-        f"experiment 1's calibrated map (`results/gains_check/`): tool z tracking RMS "
+        f"experiment 1's calibrated map (`{where}`): tool z tracking RMS "
         f"{1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned approach speed {check['speed_ratio']:.2f}, "
         f"{check['impacts']} contacts with peaks {peaks} N. The paper reports precise tracking with these gains on "
         "the real robot; in this simulation they do not track (its figure: the tool lags the 3 s move to the "
@@ -850,6 +850,14 @@ def simulator_description(sim: str) -> str:
     )
 
 
+def _shown(path: Path) -> str:
+    """`path` relative to the repository when it lies inside it (as the reports name their files)."""
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
 def run_main(a: argparse.Namespace) -> int:
     t0 = time.monotonic()
     note = gains_note(None)
@@ -862,7 +870,7 @@ def run_main(a: argparse.Namespace) -> int:
         if exp is EXPERIMENTS[0] and not a.short and a.gains == "precise" and not a.skip_gains_check:
             log("[gains_check] the paper's gains on one sequence of three 20 N impacts, experiment 1's map ...")
             check = gains_check(a.out / "gains_check", exp.payload_kg, material_of(identified), a.sim)
-            note = gains_note(check)
+            note = gains_note(check, _shown(a.out / "gains_check") + "/")
             peaks = ", ".join(f"{p:.1f}" for p in check["peaks"])
             log(
                 f"[gains_check]   tool z RMS {1e3 * check['ee_z_rms_error_m']:.2f} mm, measured/planned approach "

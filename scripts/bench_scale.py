@@ -11,8 +11,8 @@ without the router (the bridge listens, peer mode) as the baseline. Prints, per 
 - where one period goes, mean over robots (µs per step, from the nodes' `step_cost_us`): MuJoCo's physics,
   waiting for the command (the bridge's service, the FMU step included, plus four zenoh hops), the node's own
   work; and the bridge's service time p50 (state received → command published) from its statistics;
-- CPU: the seconds of CPU all processes of the run used, over its wall time (cores busy; this machine has
-  `os.cpu_count()` of them).
+- CPU: the seconds of CPU all processes of the run used (start-up included), over its wall time: how many
+  cores were busy on average (the run prints `os.cpu_count()`).
 
 Figures swing with machine load; only ratios within one run mean much.
 """
@@ -87,7 +87,7 @@ def measure(robots: int, steps: int, bridge: Path, routed: bool, tmp: Path) -> d
 def table(rows: list[dict[str, Any]]) -> str:
     head = (
         "| path | robots | round trip p50 / p99 [µs] | aggregate steps/s | physics / wait / node [µs per step] "
-        "| bridge service p50 [µs] | cores busy | missed |\n|---|---|---|---|---|---|---|---|"
+        "| bridge service p50 [µs] | CPU s / wall s | missed |\n|---|---|---|---|---|---|---|---|"
     )
     lines = [head]
     for r in rows:

@@ -359,7 +359,7 @@ def test_compare_reports_both_runs_side_by_side(tmp_path: Path) -> None:
     _fake_run(tmp_path / "m", "MuJoCo", [19.9, 20.4], 0.0)
     _fake_run(tmp_path / "d", "Drake", [21.0, 18.0], 0.002)
     report = experiment.compare(tmp_path / "m", tmp_path / "d")
-    assert "max 2.000 mm (z 2.000 mm)" in report and "(t < 4 s) max 0.0000 mm" in report, report
+    assert "max 2.000 mm (z 2.000 mm)" in report and "(t < 4 s) max 0.0e+00 m" in report, report
     assert "| without | 1 | 20 | 19.90 | 21.00 |" in report and "| with | 2 | 20 | 20.40 | 18.00 |" in report, report
     assert "| without | 1.2 / 2.0 | 7.5 / 10.0 |" in report, report
     with pytest.raises(experiment.ExperimentError, match="no experiment"):

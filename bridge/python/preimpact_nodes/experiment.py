@@ -1067,7 +1067,7 @@ def compare(mujoco_dir: Path, drake_dir: Path) -> str:
             lines.append(
                 f"- Tool trajectory (FMU records, {tr['duration_s']:.1f} s): |Δp| RMS {1e3 * tr['rms_m']:.3f} mm, max "
                 f"{1e3 * tr['max_m']:.3f} mm (z {1e3 * tr['max_z_m']:.3f} mm); in the first move to the pre-impact "
-                f"pose (t < {FREE_MOTION_S:g} s) max {1e3 * tr['free_motion_max_m']:.4f} mm"
+                f"pose (t < {FREE_MOTION_S:g} s) max {tr['free_motion_max_m']:.1e} m"
             )
         else:
             lines.append("- Tool trajectory: no FMU record in one of the directories (panda0.fmu.csv)")

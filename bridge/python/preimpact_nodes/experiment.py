@@ -1058,7 +1058,7 @@ def compare(mujoco_dir: Path, drake_dir: Path) -> str:
             lines.append(
                 f"- {name} calibration: e = {s['restitution_identified']:.3f}, "
                 f"T0 = {1e3 * mp['effective_duration']:.3f} ms, mass exponent {mp['mass_exponent']:.3f}, "
-                f"speed exponent {mp['speed_exponent']:.3f}; loop "
+                f"speed exponent {mp['speed_exponent']:.3f}; experiment loop "
                 f"{s['loop_wall_s']:.0f} s wall"
             )
         rm, rd = (x / exp.name / "panda0.fmu.csv" for x in (mujoco_dir, drake_dir))

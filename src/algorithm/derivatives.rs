@@ -163,3 +163,152 @@ fn for_each_jacobian_derivative(
         step = model.joints[i].parent;
     }
 }
+
+/// `out[k] = ⟨∂M/∂q_k, P⟩` for every k at once: the gradient of `⟨M(q), P⟩` with P held fixed,
+/// what [`mass_matrix_derivative_dot`] gives one k at a time. Allocation-free.
+///
+/// The same three cases as [`mass_matrix_derivative`], with the sums over the row index i done
+/// once per column j instead of once per (k, j): with `P̃_ij = P_ij + P_ji` (i ≠ j), `P̃_jj = P_jj`,
+/// `V_j = Σ_{i ⪯ j} P̃_ij S_i` and `U_jk = Σ_{i ≺ k} P̃_ij S_i`, the identity
+/// `S_iᵀ (S_k ×* f) = fᵀ (S_i ×ₘ S_k)` turns the entries into
+/// `out_k += (I^c_j S_j)ᵀ (U_jk ×ₘ S_k)` for k ⪯ j and
+/// `out_k += (I^c_k S_j)ᵀ (V_j ×ₘ S_k) − (I^c_k V_j)ᵀ (S_k ×ₘ S_j)` for k in j's subtree below j:
+/// O(n²) spatial products instead of O(n³).
+pub fn mass_matrix_derivative_dot_into(
+    model: &Model,
+    data: &Data,
+    p: &DMatrix<f64>,
+    out: &mut [f64],
+) -> Result<(), Error> {
+    let n = model.nv;
+    check::size("P rows", p.nrows(), n)?;
+    check::size("P columns", p.ncols(), n)?;
+    check::size("output", out.len(), n)?;
+    out.fill(0.0);
+    let s = &data.motion_subspace;
+    let weight = |i: usize, j: usize| {
+        if i == j {
+            p[(i, i)]
+        } else {
+            p[(i, j)] + p[(j, i)]
+        }
+    };
+    for j in 0..n {
+        let sj = s[j];
+        let fj = data.composite_inertias[j].mul_motion(&sj);
+        let mut v = Motion::zero();
+        let mut step = Some(j);
+        while let Some(i) = step {
+            v = v + s[i] * weight(i, j);
+            step = model.joints[i].parent;
+        }
+        // k ⪯ j: U_jk is V_j less the rows from j up to k.
+        let mut below = Motion::zero();
+        let mut step = Some(j);
+        while let Some(k) = step {
+            below = below + s[k] * weight(k, j);
+            let u = v - below;
+            out[k] += u.cross_motion(&s[k]).dot(&fj);
+            step = model.joints[k].parent;
+        }
+        // k strictly in j's subtree.
+        for k in j + 1..model.subtree_end[j] {
+            let ick = &data.composite_inertias[k];
+            let sk = s[k];
+            out[k] += v.cross_motion(&sk).dot(&ick.mul_motion(&sj))
+                - sk.cross_motion(&sj).dot(&ick.mul_motion(&v));
+        }
+    }
+    Ok(())
+}
+
+/// `out[k] = ⟨∂J/∂q_k, T⟩` for every k at once, for the frame Jacobian of
+/// [`frame_jacobian_derivative`]: what [`frame_jacobian_derivative_dot`] gives one k at a time.
+/// Allocation-free.
+///
+/// With `a · (b × c) = b · (c × a)`, the two cases of [`frame_jacobian_derivative`] contract to
+/// `out_k = ω_kᵀ Σ_{k ⪯ i} (v_i × t_v,i + ω_i × t_ω,i) + v_kᵀ Σ_{i ≺ k} (t_v,i × ω_i)` over the
+/// frame's chain: two running sums, O(n).
+pub fn frame_jacobian_derivative_dot_into(
+    model: &Model,
+    data: &Data,
+    frame: usize,
+    t: &Matrix6xX<f64>,
+    out: &mut [f64],
+) -> Result<(), Error> {
+    check::index("frame index", frame, model.frames.len())?;
+    check::size("T columns", t.ncols(), model.nv)?;
+    check::size("output", out.len(), model.nv)?;
+    out.fill(0.0);
+    let Some(fj) = model.frames[frame].parent else {
+        return Ok(());
+    };
+    let p = frame_placement(model, data, frame).translation;
+    let column = |i: usize| {
+        let s = &data.motion_subspace[i];
+        let col = t.column(i);
+        let tv: Vector3<f64> = col.fixed_rows::<3>(0).into_owned();
+        let tw: Vector3<f64> = col.fixed_rows::<3>(3).into_owned();
+        (s.linear_at(&p), s.angular, tv, tw)
+    };
+    let mut above = Vector3::zeros();
+    let mut step = Some(fj);
+    while let Some(i) = step {
+        let (_, wi, tv, _) = column(i);
+        above += tv.cross(&wi);
+        step = model.joints[i].parent;
+    }
+    let mut turned = Vector3::zeros();
+    let mut step = Some(fj);
+    while let Some(k) = step {
+        let (vk, wk, tv, tw) = column(k);
+        turned += vk.cross(&tv) + wk.cross(&tw);
+        above -= tv.cross(&wk);
+        out[k] = wk.dot(&turned) + vk.dot(&above);
+        step = model.joints[k].parent;
+    }
+    Ok(())
+}
+
+/// `out[k] = ∂T/∂q_k = ½ q̇ᵀ (∂M/∂q_k) q̇ = (C(q, q̇)ᵀ q̇)_k`, the kinetic energy's configuration
+/// gradient (what a momentum observer needs), in O(n): [`mass_matrix_derivative_dot_into`] with
+/// `P = ½ q̇ q̇ᵀ` without the O(n²) pairs. From the last forward kinematics and the world inertias
+/// of the last [`super::crba`] / [`super::compute_mass_and_gravity`]; `v` and `h` are scratch
+/// (dim nv each). Allocation-free.
+///
+/// Moving q_k moves the subtree of k rigidly with twist `S_k`: a body b in it has
+/// `∂v_b = S_k ×ₘ (v_b − v_λ(k))` and `∂I_b = S_k ×* I_b − I_b (S_k ×ₘ ·)`, so
+/// `∂(½ v_bᵀ I_b v_b) = (I_b v_b)ᵀ (v_λ(k) ×ₘ S_k)` and `∂T/∂q_k = (v_λ(k) ×ₘ S_k)ᵀ Σ_{b ⪰ k} I_b v_b`.
+pub fn kinetic_energy_gradient_into(
+    model: &Model,
+    data: &Data,
+    dq: &[f64],
+    v: &mut [Motion],
+    h: &mut [crate::spatial::Force],
+    out: &mut [f64],
+) -> Result<(), Error> {
+    let n = model.nv;
+    check::joint_vector("dq", dq, n)?;
+    check::size("velocity scratch", v.len(), n)?;
+    check::size("momentum scratch", h.len(), n)?;
+    check::size("output", out.len(), n)?;
+    for (i, joint) in model.joints.iter().enumerate() {
+        let parent = joint.parent.map_or(Motion::zero(), |p| v[p]);
+        v[i] = parent + data.motion_subspace[i] * dq[i];
+        h[i] = data.world_inertias[i].mul_motion(&v[i]);
+    }
+    // Children have larger indices than their parents: one backward sweep sums each subtree.
+    for i in (0..n).rev() {
+        if let Some(p) = model.joints[i].parent {
+            let hi = h[i];
+            h[p] += hi;
+        }
+    }
+    for (k, joint) in model.joints.iter().enumerate() {
+        out[k] = match joint.parent {
+            Some(p) => v[p].cross_motion(&data.motion_subspace[k]).dot(&h[k]),
+            None => 0.0,
+        };
+    }
+    Ok(())
+}

@@ -12,8 +12,9 @@ mod rnea;
 pub use cholesky::{compute_mass_cholesky, mass_inverse_mul_mut};
 pub use crba::{compute_mass_and_gravity, crba};
 pub use derivatives::{
-    frame_jacobian_derivative, frame_jacobian_derivative_dot, mass_matrix_derivative,
-    mass_matrix_derivative_dot,
+    frame_jacobian_derivative, frame_jacobian_derivative_dot, frame_jacobian_derivative_dot_into,
+    kinetic_energy_gradient_into, mass_matrix_derivative, mass_matrix_derivative_dot,
+    mass_matrix_derivative_dot_into,
 };
 pub use jacobian::{frame_classical_acceleration_bias, frame_jacobian};
 pub use kinematics::{forward_kinematics, frame_placement};

@@ -8,8 +8,9 @@
 //!
 //! obeys `ṙ = K_O (τ_ext − r)`: a first-order low-pass of the external torque with bandwidth
 //! `K_O` [1/s], from the measured (q, q̇), the controller's own τ and the model. `Cᵀq̇` is computed
-//! exactly as `½ ∂(q̇ᵀ M q̇)/∂q` (the Christoffel symbols' symmetric part), from `∂M/∂q_k`
-//! ([`crate::algorithm::mass_matrix_derivative_dot`]).
+//! exactly as `½ ∂(q̇ᵀ M q̇)/∂q` (the Christoffel symbols' symmetric part), in O(n) from each
+//! subtree's momentum ([`crate::algorithm::kinetic_energy_gradient_into`], equal to the
+//! contraction with `∂M/∂q_k`).
 //!
 //! Discretisation at the control period h: τ is what the controller commanded for the period just
 //! ended, held over it (exact for a zero-order hold); `Cᵀq̇ − g` is integrated by the trapezoid
@@ -21,9 +22,10 @@
 //! to keep a singular J finite). A point contact at the tool frame's origin (the contact point of
 //! eq. 11) exerts no moment there, so for n ≥ 6 and J of full rank the force is recovered exactly.
 
-use crate::algorithm::mass_matrix_derivative_dot;
+use crate::algorithm::kinetic_energy_gradient_into;
+use crate::spatial::{Force, Motion};
 use crate::{check, Data, Error, Model};
-use nalgebra::{DMatrix, Matrix6, Matrix6xX, Vector3, Vector6};
+use nalgebra::{Matrix6, Matrix6xX, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// Observer settings.
@@ -98,7 +100,8 @@ impl ObserverState {
 pub struct MomentumObserver {
     gain: f64,
     dt: f64,
-    dqdq: DMatrix<f64>,
+    velocities: Vec<Motion>,
+    momenta: Vec<Force>,
     momentum: Vec<f64>,
     beta: Vec<f64>,
 }
@@ -110,7 +113,8 @@ impl MomentumObserver {
         Self {
             gain: settings.gain,
             dt,
-            dqdq: DMatrix::zeros(n, n),
+            velocities: vec![Motion::zero(); n],
+            momenta: vec![Force::zero(); n],
             momentum: vec![0.0; n],
             beta: vec![0.0; n],
         }
@@ -129,15 +133,17 @@ impl MomentumObserver {
         state: &mut ObserverState,
     ) -> Result<(), Error> {
         let n = model.nv;
-        for i in 0..n {
-            for j in 0..n {
-                self.dqdq[(i, j)] = dq[i] * dq[j];
-            }
-        }
+        // (Cᵀq̇)_k = ½ q̇ᵀ (∂M/∂q_k) q̇ = ∂T/∂q_k, for all k in one O(n) pass.
+        kinetic_energy_gradient_into(
+            model,
+            data,
+            dq,
+            &mut self.velocities,
+            &mut self.momenta,
+            &mut self.beta,
+        )?;
         for k in 0..n {
-            // (Cᵀq̇)_k = ½ q̇ᵀ (∂M/∂q_k) q̇.
-            let ctdq = 0.5 * mass_matrix_derivative_dot(model, data, k, &self.dqdq)?;
-            self.beta[k] = ctdq - data.gravity_torque[k];
+            self.beta[k] -= data.gravity_torque[k];
             self.momentum[k] = (0..n).map(|j| data.mass_matrix[(k, j)] * dq[j]).sum();
         }
         if !state.initialized {

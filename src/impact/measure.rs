@@ -1,6 +1,6 @@
 use crate::algorithm::{
-    compute_mass_and_gravity, frame_jacobian, frame_jacobian_derivative_dot,
-    mass_matrix_derivative_dot,
+    compute_mass_and_gravity, frame_jacobian, frame_jacobian_derivative_dot_into,
+    mass_matrix_derivative_dot_into,
 };
 use crate::{check, Data, Error, Model};
 use nalgebra::{DMatrix, DVector, Matrix6, Matrix6xX};
@@ -25,12 +25,20 @@ pub struct MeasureWorkspace {
     pub grad: DVector<f64>,
     /// The frame Jacobian J (6 × nv) of the last evaluation.
     pub jacobian: Matrix6xX<f64>,
+    /// `K = J M` (6 × nv).
+    jm: Matrix6xX<f64>,
+    /// What a QR factorisation overwrites (6 × nv).
+    scratch: Matrix6xX<f64>,
+    /// `G⁻¹ J` with `G = J Jᵀ` (6 × nv).
     x: Matrix6xX<f64>,
-    bt: Matrix6xX<f64>,
-    ct: Matrix6xX<f64>,
+    /// `Y = H⁻¹ K` with `H = K Kᵀ = J M² Jᵀ` (6 × nv).
+    y: Matrix6xX<f64>,
+    /// `P = Yᵀ J` (nv × nv), paired with `∂M/∂q_k`.
     p: DMatrix<f64>,
-    q: Matrix6xX<f64>,
+    /// `T = Y M − 2 G⁻¹ J` (6 × nv), paired with `∂J/∂q_k`.
     t: Matrix6xX<f64>,
+    /// The gradient's M part, `⟨∂M/∂q_k, P⟩` (dim nv).
+    dm: DVector<f64>,
 }
 
 impl MeasureWorkspace {
@@ -41,12 +49,13 @@ impl MeasureWorkspace {
             w: 0.0,
             grad: DVector::zeros(n),
             jacobian: Matrix6xX::zeros(n),
+            jm: Matrix6xX::zeros(n),
+            scratch: Matrix6xX::zeros(n),
             x: Matrix6xX::zeros(n),
-            bt: Matrix6xX::zeros(n),
-            ct: Matrix6xX::zeros(n),
+            y: Matrix6xX::zeros(n),
             p: DMatrix::zeros(n, n),
-            q: Matrix6xX::zeros(n),
             t: Matrix6xX::zeros(n),
+            dm: DVector::zeros(n),
         }
     }
 }
@@ -61,68 +70,86 @@ const SINGULAR_PIVOT: f64 = 1e-10;
 /// Assumes [`compute_mass_and_gravity`] (or [`crate::algorithm::crba`]) was last called at the
 /// current q (a controller has just done so); [`impact_measure_at`] does it itself.
 ///
-/// Gradient: with `X = J⁺ᵀ = G⁻¹J`, `G = J Jᵀ`, `B = M Xᵀ`, `A = BᵀB` (so `w = sqrt(det A)`),
-/// `∂w/∂q_k = w tr(A⁻¹ Bᵀ ∂B_k)`, which contracts to `w (⟨∂M_k, P⟩ + ⟨∂J_k, T⟩)` with
-/// `C = B A⁻¹`, `P = C X`, `R = G⁻¹ Cᵀ M`, `S = R Xᵀ`, `T = R − (S + Sᵀ) J`; `∂M_k` and `∂J_k` are
-/// the exact derivatives of [`crate::algorithm::mass_matrix_derivative`] and
-/// [`crate::algorithm::frame_jacobian_derivative`], contracted without being formed.
+/// Gradient: with `G = J Jᵀ`, `K = J M` and `H = K Kᵀ = J M² Jᵀ`, eq. 12 is
+/// `w = sqrt(det H) / det G`, so `∂ ln w = ½ tr(H⁻¹ ∂H) − tr(G⁻¹ ∂G)`, which contracts to
+/// `∂w/∂q_k = w (⟨∂M_k, P⟩ + ⟨∂J_k, T⟩)` with `Y = H⁻¹ K`, `P = Yᵀ J`, `T = Y M − 2 G⁻¹ J`.
+/// `G` and `H` are never formed: the two QR factorisations that give w, `Jᵀ = Q R` and
+/// `Kᵀ = Q₃ R₃`, give `G = RᵀR` and `H = R₃ᵀR₃`, so each solve is two triangular 6 × 6 solves with
+/// the conditioning of J and K, not of their squares. `∂M_k` and `∂J_k` are the exact derivatives
+/// of [`crate::algorithm::mass_matrix_derivative`] and
+/// [`crate::algorithm::frame_jacobian_derivative`], contracted for all k in one pass without being
+/// formed ([`mass_matrix_derivative_dot_into`], [`frame_jacobian_derivative_dot_into`]).
 pub fn impact_measure(
     model: &Model,
     data: &Data,
     ws: &mut MeasureWorkspace,
     frame: usize,
 ) -> Result<MeasureStatus, Error> {
-    let Some(chol_g) = value(model, data, ws, frame)? else {
+    let Some(Factors { r, r3 }) = value(model, data, ws, frame)? else {
         return Ok(singular(ws));
     };
+    if r3.diagonal().iter().any(|&d| d == 0.0 || !d.is_finite()) {
+        return Ok(singular(ws));
+    }
     let (w, m) = (ws.w, &data.mass_matrix);
     ws.x.copy_from(&ws.jacobian);
-    chol_g.solve_mut(&mut ws.x);
-    // Bᵀ = X M (M is symmetric), kept as 6 × nv.
-    mul_into(&ws.x, m, &mut ws.bt);
-    let Some(chol_a) = nalgebra::Cholesky::new(mul_transpose(&ws.bt, &ws.bt)) else {
-        return Ok(singular(ws));
-    };
-    ws.ct.copy_from(&ws.bt);
-    chol_a.solve_mut(&mut ws.ct);
-    ws.ct.tr_mul_to(&ws.x, &mut ws.p);
-    mul_into(&ws.ct, m, &mut ws.q);
-    chol_g.solve_mut(&mut ws.q);
-    let s = mul_transpose(&ws.q, &ws.x);
-    let sym = s + s.transpose();
-    for c in 0..model.nv {
-        let col = ws.q.column(c) - sym * ws.jacobian.column(c);
-        ws.t.set_column(c, &col);
+    gram_solve_mut(&r, &mut ws.x);
+    ws.y.copy_from(&ws.jm);
+    gram_solve_mut(&r3, &mut ws.y);
+    mul_into(&ws.y, m, &mut ws.t);
+    for (t, x) in ws.t.iter_mut().zip(ws.x.iter()) {
+        *t -= 2.0 * x;
     }
-    for k in 0..model.nv {
-        ws.grad[k] = w
-            * (mass_matrix_derivative_dot(model, data, k, &ws.p)?
-                + frame_jacobian_derivative_dot(model, data, frame, k, &ws.t)?);
+    ws.y.tr_mul_to(&ws.jacobian, &mut ws.p);
+    mass_matrix_derivative_dot_into(model, data, &ws.p, ws.dm.as_mut_slice())?;
+    frame_jacobian_derivative_dot_into(model, data, frame, &ws.t, ws.grad.as_mut_slice())?;
+    for (g, dm) in ws.grad.iter_mut().zip(ws.dm.iter()) {
+        *g = w * (*g + dm);
     }
     Ok(MeasureStatus::Ok)
 }
 
-/// `|det R|` of the QR factorisation of `aᵀ` (n × 6, n ≥ 6) by Householder reflections on the
-/// rows of `a`, which it overwrites. `|R_jj|` is the norm of what is left of column j at step j.
-fn abs_det_r(a: &mut Matrix6xX<f64>) -> f64 {
+/// The triangular factors of [`value`]'s two QR factorisations: `Jᵀ = Q R`, `(J M)ᵀ = Q₃ R₃`.
+struct Factors {
+    r: Matrix6<f64>,
+    r3: Matrix6<f64>,
+}
+
+/// `b ← (Rᵀ R)⁻¹ b` for an upper triangular R with a non-zero diagonal.
+fn gram_solve_mut(r: &Matrix6<f64>, b: &mut Matrix6xX<f64>) {
+    r.tr_solve_upper_triangular_mut(b);
+    r.solve_upper_triangular_mut(b);
+}
+
+/// The R (6 × 6, upper triangular) of the QR factorisation of `aᵀ` (n × 6, n ≥ 6) by Householder
+/// reflections on the rows of `a`, which it overwrites. `|R_jj|` is the norm of what is left of
+/// column j at step j; after step j, `a[(r, j)]` (r > j) holds `R_jr`. A zero column ends the
+/// factorisation with the rest of R zero.
+fn householder_r(a: &mut Matrix6xX<f64>) -> Matrix6<f64> {
     let n = a.ncols();
-    let mut det = 1.0;
+    let mut r = Matrix6::zeros();
     for j in 0..6 {
         let norm = (j..n).map(|c| a[(j, c)] * a[(j, c)]).sum::<f64>().sqrt();
-        det *= norm;
         if norm == 0.0 {
-            return 0.0;
+            return r;
         }
-        a[(j, j)] += if a[(j, j)] > 0.0 { norm } else { -norm };
+        let sign = if a[(j, j)] > 0.0 { 1.0 } else { -1.0 };
+        r[(j, j)] = -sign * norm;
+        a[(j, j)] += sign * norm;
         let v2: f64 = (j..n).map(|c| a[(j, c)] * a[(j, c)]).sum();
-        for r in j + 1..6 {
-            let f = 2.0 * (j..n).map(|c| a[(j, c)] * a[(r, c)]).sum::<f64>() / v2;
+        for row in j + 1..6 {
+            let f = 2.0 * (j..n).map(|c| a[(j, c)] * a[(row, c)]).sum::<f64>() / v2;
             for c in j..n {
-                a[(r, c)] -= f * a[(j, c)];
+                a[(row, c)] -= f * a[(j, c)];
             }
+            r[(j, row)] = a[(row, j)];
         }
     }
-    det
+    r
+}
+
+fn abs_det(r: &Matrix6<f64>) -> f64 {
+    r.diagonal().iter().map(|d| d.abs()).product()
 }
 
 /// `out = a m` for a 6 × n and an n × n matrix. nalgebra's `gemm` hands dynamic sizes to
@@ -132,17 +159,6 @@ fn mul_into(a: &Matrix6xX<f64>, m: &DMatrix<f64>, out: &mut Matrix6xX<f64>) {
         let col = a * m.column(c);
         out.set_column(c, &col);
     }
-}
-
-/// `a bᵀ` for two 6 × n matrices, without a temporary.
-fn mul_transpose(a: &Matrix6xX<f64>, b: &Matrix6xX<f64>) -> Matrix6<f64> {
-    let mut out = Matrix6::zeros();
-    for r in 0..6 {
-        for c in 0..6 {
-            out[(r, c)] = a.row(r).dot(&b.row(c));
-        }
-    }
-    out
 }
 
 /// `w` alone (eq. 12) into `ws.w`, from the same assumptions as [`impact_measure`]; what a
@@ -159,38 +175,36 @@ pub fn impact_measure_value(
     })
 }
 
-/// Jacobian, `w` into `ws.w`, and the Cholesky factor of `G = J Jᵀ` (`None`: J is rank deficient).
+/// Jacobian, `K = J M`, `w` into `ws.w`, and the factors R, R₃ (`None`: J is rank deficient, a
+/// pivot `R_jj² = L_jj²` of `G = J Jᵀ` below [`SINGULAR_PIVOT`] times G's largest diagonal entry).
 fn value(
     model: &Model,
     data: &Data,
     ws: &mut MeasureWorkspace,
     frame: usize,
-) -> Result<Option<nalgebra::Cholesky<f64, nalgebra::U6>>, Error> {
+) -> Result<Option<Factors>, Error> {
     check::size("measure workspace", ws.grad.len(), model.nv)?;
     if model.nv < 6 {
         return Ok(None);
     }
     frame_jacobian(model, data, frame, &mut ws.jacobian)?;
-    let g = mul_transpose(&ws.jacobian, &ws.jacobian);
-    let scale = g.diagonal().amax().max(f64::MIN_POSITIVE);
-    let chol_g = match nalgebra::Cholesky::new(g) {
-        Some(c)
-            if c.l_dirty()
-                .diagonal()
-                .iter()
-                .all(|&l| l * l > SINGULAR_PIVOT * scale) =>
-        {
-            c
-        }
-        _ => return Ok(None),
-    };
+    let scale = (0..6)
+        .map(|r| ws.jacobian.row(r).norm_squared())
+        .fold(0.0, f64::max)
+        .max(f64::MIN_POSITIVE);
+    ws.scratch.copy_from(&ws.jacobian);
+    let r = householder_r(&mut ws.scratch);
+    if !r.diagonal().iter().all(|&l| l * l > SINGULAR_PIVOT * scale) {
+        return Ok(None);
+    }
     // w from two QR factorisations, which keeps the conditioning of J and M unsquared: with
     // Jᵀ = Q R and M Jᵀ = Q₃ R₃, det(J⁺ᵀ M² J⁺) = det(R₃)² / det(R)⁴, so w = |det R₃| / det(R)².
-    ws.x.copy_from(&ws.jacobian);
-    let det_r = abs_det_r(&mut ws.x);
-    mul_into(&ws.jacobian, &data.mass_matrix, &mut ws.bt);
-    ws.w = abs_det_r(&mut ws.bt) / (det_r * det_r);
-    Ok(Some(chol_g))
+    mul_into(&ws.jacobian, &data.mass_matrix, &mut ws.jm);
+    ws.scratch.copy_from(&ws.jm);
+    let r3 = householder_r(&mut ws.scratch);
+    let det_r = abs_det(&r);
+    ws.w = abs_det(&r3) / (det_r * det_r);
+    Ok(Some(Factors { r, r3 }))
 }
 
 fn singular(ws: &mut MeasureWorkspace) -> MeasureStatus {

@@ -55,6 +55,13 @@ impl Joint {
         }
     }
 
+    /// Whether this is a revolute joint about its own z axis (every Panda joint), whose motion
+    /// `Rz(q)` forward kinematics applies without the general Rodrigues formula.
+    #[inline]
+    pub fn is_revolute_z(&self) -> bool {
+        matches!(self.kind, JointKind::Revolute { axis } if axis == Vector3::z())
+    }
+
     /// The joint axis in its own frame.
     #[inline]
     pub fn axis(&self) -> Vector3<f64> {

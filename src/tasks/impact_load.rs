@@ -9,9 +9,9 @@
 //! `½ (Δt ∇ℓᵀ q̇ + ℓ)²`, asking ℓ to fall by ℓ per horizon Δt. The gradient is exact:
 //! `∂ℓ/∂q_k = Σ_i u_i/τ_max,i² · n̂ᵀ ∂J_v,i/∂q_k` with `u = J_vᵀ n̂`, i.e. `⟨∂J/∂q_k, T⟩` with the
 //! 6 × n matrix `T` whose linear rows are `n̂ u_i / τ_max,i²`
-//! ([`crate::algorithm::frame_jacobian_derivative_dot`]).
+//! ([`crate::algorithm::frame_jacobian_derivative_dot_into`]).
 
-use crate::algorithm::frame_jacobian_derivative_dot;
+use crate::algorithm::frame_jacobian_derivative_dot_into;
 use crate::{check, Data, Error, Model};
 use nalgebra::{DMatrix, DVector, Matrix6xX, Vector3};
 
@@ -60,10 +60,7 @@ pub fn impact_load(
             ws.t[(r, i)] = normal[r] * u * inv;
         }
     }
-    for k in 0..n {
-        ws.grad[k] = frame_jacobian_derivative_dot(model, data, frame, k, &ws.t)?;
-    }
-    Ok(())
+    frame_jacobian_derivative_dot_into(model, data, frame, &ws.t, ws.grad.as_mut_slice())
 }
 
 /// Writes `½ (Δt ∇ℓᵀ q̇ + ℓ)²` with weight `weight` as one least-squares row at `row`:

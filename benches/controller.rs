@@ -14,16 +14,29 @@ use std::hint::black_box;
 use support::percentiles;
 
 const READY: [f64; 7] = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
+/// scripts/bench_fmu.py's READY (its inputs' values, held for the whole run).
+const FMU_READY: [f64; 7] = [
+    0.0,
+    -std::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+];
 
-fn main() {
-    let scenario = Scenario {
+fn held_scenario() -> Scenario {
+    Scenario {
         preconfiguration: PreconfigurationSettings {
             active: true,
             ..Default::default()
         },
         ..Scenario::default()
-    };
-    let mut ctl = Controller::new(scenario).expect("default scenario");
+    }
+}
+
+fn main() {
+    let mut ctl = Controller::new(held_scenario()).expect("default scenario");
     let targets = Targets {
         impact_position: [0.5, 0.0, 0.1],
         impact_request: 1,
@@ -45,6 +58,24 @@ fn main() {
         ctl.output().diagnostics.phase,
         ctl.output().diagnostics.impacts
     );
+
+    // The FMU benchmark's operating point (scripts/bench_fmu.py): q held at its READY pose with
+    // q̇ = 0 while q* follows the plan, so the FMU's "ours − passthrough" can be told apart into
+    // the controller's work at that point and the FMU's own overhead.
+    let mut held = Controller::new(held_scenario()).expect("default scenario");
+    let fmu_targets = Targets {
+        impact_position: [0.5, 0.0, 0.0],
+        impact_request: 1,
+        ..Targets::default()
+    };
+    let mut t = 0.0;
+    percentiles("  step, q held at the FMU bench's pose", 1, 50_000, |_| {
+        black_box(
+            held.step(t, black_box(&FMU_READY), &[0.0; 7], &fmu_targets)
+                .expect("valid state"),
+        );
+        t += 1e-3;
+    });
 
     // The parts.
     let model = sample_models::panda();

@@ -25,7 +25,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
@@ -54,7 +54,6 @@ class Deployment:
     bridge_host: tuple[str, ...] = ()
     node_host: tuple[str, ...] = ()
     router_set: tuple[str, ...] = ()  # `--set KEY=JSON5` overrides of the router's configuration
-    node_configs: dict[str, Path] = field(default_factory=dict)  # per robot, over `node_config`
 
     def topology(self) -> launch.Topology:
         """The bridge's and the nodes' side of it, for `launch.run_loop`: both connect to the router."""
@@ -65,7 +64,6 @@ class Deployment:
             node_config=self.node_config,
             bridge_prefix=self.bridge_host,
             node_prefix=self.node_host,
-            node_configs=dict(self.node_configs),
         )
 
 
@@ -143,7 +141,7 @@ def run(
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run-file", type=Path, required=True)
-    ap.add_argument("--node", default="mujoco_node", help="node module: mujoco_node | replay_node")
+    ap.add_argument("--node", default="mujoco_node", help="node module: mujoco_node | drake_node | replay_node")
     ap.add_argument("--node-arg", action="append", default=[], help="an argument for every node (repeatable)")
     ap.add_argument("--router-config", type=Path, default=ROUTER_CONFIG)
     ap.add_argument("--bridge-config", type=Path, default=CLIENT_CONFIG)
@@ -153,6 +151,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--bridge", type=Path, default=None, help="preimpact-bridge binary")
     ap.add_argument("--timeout-s", type=float, default=600.0)
     a = ap.parse_args(argv)
+    if a.node not in launch.NODES:
+        ap.error(f"--node {a.node}: not a node of this package ({', '.join(launch.NODES)})")
     if not (a.timeout_s > 0):
         ap.error("--timeout-s must be > 0")
     dep = Deployment(

@@ -29,6 +29,7 @@ from . import zconfig
 
 ROOT: Final = Path(__file__).resolve().parents[3]
 EXIT_NODE_FAILED: Final = 5
+NODES: Final = ("mujoco_node", "drake_node", "replay_node")
 
 
 def free_port() -> int:
@@ -89,7 +90,6 @@ class Topology:
     node_config: Path | None = None
     bridge_prefix: tuple[str, ...] = ()
     node_prefix: tuple[str, ...] = ()
-    node_configs: dict[str, Path] = field(default_factory=dict)  # per robot, over `node_config`
 
 
 def run_loop(
@@ -131,9 +131,8 @@ def run_loop(
         started.append(b)
         nodes: dict[str, subprocess.Popen[bytes]] = {}
         for rid in robots:
-            config = topology.node_configs.get(rid, topology.node_config or zenoh_config)
             args = [*topology.node_prefix, sys.executable, "-m", f"preimpact_nodes.{node}", "--robot", rid]
-            args += ["--connect", endpoint, "--zenoh-config", str(config)]
+            args += ["--connect", endpoint, "--zenoh-config", str(topology.node_config or zenoh_config)]
             args += ["--runs", "1", "--max-wall-s", str(timeout_s)]
             args += ["--log", str(out / f"{rid}.csv"), "--stats-json", str(out / f"{rid}-stats.json"), "--quiet"]
             with (out / f"{rid}.log").open("wb") as err:
@@ -198,8 +197,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--zenoh-config", type=Path, default=zconfig.DEFAULT_CONFIG)
     ap.add_argument("--timeout-s", type=float, default=600.0, help="bound of the whole loop")
     a = ap.parse_args(argv)
-    if a.node not in ("mujoco_node", "drake_node", "replay_node"):
-        ap.error(f"--node {a.node}: not a node of this package (mujoco_node, drake_node, replay_node)")
+    if a.node not in NODES:
+        ap.error(f"--node {a.node}: not a node of this package ({', '.join(NODES)})")
     if not (a.timeout_s > 0):
         ap.error("--timeout-s must be > 0")
     try:

@@ -516,3 +516,13 @@ def finite_within_limits(tau: Sequence[float]) -> bool:
 
 def interrupt(proc: Proc) -> None:
     proc.signal(signal.SIGINT)
+
+
+def bridge_cannot_open(tmp: Path, zenoh_config: Path, connect: str) -> subprocess.CompletedProcess[str]:
+    """Runs `preimpact-bridge run` (a 10-step run file) that must fail to open its zenoh session: exit status 1,
+    one `error:` line, no panic, at once (bounded by 60 s). Returns the finished process."""
+    run = write_run_file(tmp, [{"id": "panda0", "parameters": {"payload.mass": 0.75}}], 10, name="unopened.json")
+    args = [str(bridge_bin()), "run", "--run-file", str(run), "--zenoh-config", str(zenoh_config), "--connect", connect]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 1 and "error:" in done.stderr and "panicked" not in done.stderr, done
+    return done

@@ -19,7 +19,7 @@ from pathlib import Path
 from preimpact_nodes import deploy
 from preimpact_nodes.mujoco_node import ROTOR_OVERHANG, TABLE_TOP
 
-from bridge_support import CONTACT, bridge_bin, floats, read_log, write_run_file
+from bridge_support import CONTACT, bridge_bin, bridge_cannot_open, floats, read_log, write_run_file
 from netns_support import CTL_ADDR, two_hosts
 
 PAYLOAD = {"payload.mass": 0.75, "contact.offset[3]": ROTOR_OVERHANG}
@@ -92,10 +92,5 @@ def test_an_unreachable_router_is_a_clear_error_at_once(tmp_path: Path) -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    run = write_run_file(tmp_path, [{"id": "panda0", "parameters": PAYLOAD}], 10)
-    args = [str(bridge_bin()), "run", "--run-file", str(run), "--zenoh-config", str(deploy.CLIENT_CONFIG)]
-    done = subprocess.run(
-        [*args, "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60, check=False
-    )
-    assert done.returncode == 1, done
-    assert "error:" in done.stderr and "zenoh" in done.stderr and "panicked" not in done.stderr, done.stderr
+    done = bridge_cannot_open(tmp_path, deploy.CLIENT_CONFIG, f"tcp/127.0.0.1:{port}")
+    assert "zenoh" in done.stderr, done.stderr

@@ -32,7 +32,16 @@ import zenoh
 
 from preimpact_nodes import deploy, launch
 
-from bridge_support import ROOT, bridge_bin, encode_command, encode_state, floats, read_log, write_run_file
+from bridge_support import (
+    ROOT,
+    bridge_bin,
+    bridge_cannot_open,
+    encode_command,
+    encode_state,
+    floats,
+    read_log,
+    write_run_file,
+)
 
 PAYLOAD = {"payload.mass": 0.75}
 ROBOT = "panda0"
@@ -114,12 +123,7 @@ def test_tls_refuses_plain_tcp_and_untrusted_routers(router: deploy.Deployment, 
         certs / "client-tls.json5", ep, root_ca_certificate=str(certs / "rogue-ca.pem")
     )
     # The Rust bridge the same: plain tcp to the TLS router is exit status 1 with a message, at once.
-    run = write_run_file(tmp_path, [{"id": ROBOT, "parameters": PAYLOAD}], 10)
-    args = [str(bridge_bin()), "run", "--run-file", str(run), "--zenoh-config", str(deploy.CLIENT_CONFIG)]
-    done = subprocess.run(
-        [*args, "--connect", f"tcp/127.0.0.1:{port}"], capture_output=True, text=True, timeout=60, check=False
-    )
-    assert done.returncode == 1 and "error:" in done.stderr and "panicked" not in done.stderr, done
+    bridge_cannot_open(tmp_path, deploy.CLIENT_CONFIG, f"tcp/127.0.0.1:{port}")
 
 
 def test_a_tls_router_will_not_listen_on_plain_tcp(certs: Path, tmp_path: Path) -> None:
@@ -143,10 +147,7 @@ def test_mutual_tls_refuses_clients_without_a_valid_certificate(
     assert "Unable to connect" in refused(certs / "client-tls.json5", ep)  # TLS, but no client certificate
     assert "Unable to connect" in refused(certs / "bridge-mtls.json5", ep, **as_role(certs, "rogue"))
     # The Rust bridge without a certificate: exit status 1, at once.
-    run = write_run_file(tmp_path, [{"id": ROBOT, "parameters": PAYLOAD}], 10)
-    args = [str(bridge_bin()), "run", "--run-file", str(run), "--zenoh-config", str(certs / "client-tls.json5")]
-    done = subprocess.run([*args, "--connect", ep], capture_output=True, text=True, timeout=60, check=False)
-    assert done.returncode == 1 and "error:" in done.stderr and "panicked" not in done.stderr, done
+    bridge_cannot_open(tmp_path, certs / "client-tls.json5", ep)
 
 
 class Attack:

@@ -123,7 +123,7 @@ fn tampered_snapshots_are_refused_and_change_nothing() {
     run(&mut ctl, 0, 300, &mut log);
     let good = serde_json::to_value(ctl.state()).unwrap();
     type Edit = fn(&mut serde_json::Value);
-    let cases: [(&str, Edit); 8] = [
+    let cases: [(&str, Edit); 10] = [
         ("tau beyond the limit", |v| v["tau"][0] = 87.5.into()),
         ("huge tau", |v| v["tau"][6] = (-1e300).into()),
         ("beta ramp outside [0, beta]", |v| {
@@ -142,6 +142,12 @@ fn tampered_snapshots_are_refused_and_change_nothing() {
         ("zero move duration", |v| {
             v["planner"]["settings"]["move_duration"] = 0.0.into()
         }),
+        ("working set side 3", |v| {
+            v["hqp_working_sets"]["levels"][0][1] = 3.into()
+        }),
+        ("working set of the wrong size", |v| {
+            v["hqp_working_sets"]["levels"][1] = serde_json::json!([1, 0])
+        }),
     ];
     for (what, edit) in cases {
         let mut v = good.clone();
@@ -152,6 +158,77 @@ fn tampered_snapshots_are_refused_and_change_nothing() {
     }
     ctl.restore(&serde_json::from_value(good).unwrap()).unwrap();
     run(&mut ctl, 300, 310, &mut log);
+}
+
+/// A snapshot from before the HQP kept its working sets restores, with a cold start.
+#[test]
+fn a_snapshot_without_working_sets_restores_cold() {
+    let mut ctl = Controller::new(Scenario::default()).unwrap();
+    let mut log = Vec::new();
+    run(&mut ctl, 0, 300, &mut log);
+    let mut v = serde_json::to_value(ctl.state()).unwrap();
+    v.as_object_mut().unwrap().remove("hqp_working_sets");
+    ctl.restore(&serde_json::from_value(v).unwrap()).unwrap();
+    let sets = &ctl.state().hqp_working_sets;
+    assert!(sets.is_cold() && sets.levels.len() == 2, "{sets:?}");
+    run(&mut ctl, 300, 310, &mut log);
+}
+
+/// The controller's warm-started HQP (the previous period's working sets) against the cold
+/// solve of every period, the oracle: the same τ and q* to round-off over a planned impact with
+/// the robot tracking, and with the robot held still (the FMU benchmark's operating point, where
+/// bounds stay active), and fewer level-1 iterations there.
+#[test]
+fn warm_and_cold_hqp_controllers_agree() {
+    let scenario = Scenario {
+        preconfiguration: preimpact::control::PreconfigurationSettings {
+            active: true,
+            ..Default::default()
+        },
+        ..Scenario::default()
+    };
+    let mut cold_scenario = scenario.clone();
+    cold_scenario.hqp.warm_start = false;
+    let mut warm = Controller::new(scenario).unwrap();
+    let mut cold = Controller::new(cold_scenario).unwrap();
+    let held = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    let (mut q, mut worst, mut iters, mut planned) = (READY, 0.0_f64, [0usize; 2], 0);
+    for k in 0..6000 {
+        let t = k as f64 * 1e-3;
+        let tracking = k < 4000;
+        let pose = if tracking { q } else { held };
+        let a = warm
+            .step(t, &pose, &[0.0; 7], &impact_targets(1))
+            .unwrap()
+            .clone();
+        let b = cold.step(t, &pose, &[0.0; 7], &impact_targets(1)).unwrap();
+        for (x, y) in a
+            .tau
+            .iter()
+            .zip(&b.tau)
+            .chain(a.diagnostics.q_star.iter().zip(&b.diagnostics.q_star))
+        {
+            worst = worst.max((x - y).abs() / (1.0 + y.abs()));
+        }
+        assert_eq!(
+            a.diagnostics.hqp_status, b.diagnostics.hqp_status,
+            "step {k}"
+        );
+        if tracking {
+            q.copy_from_slice(&a.diagnostics.q_star);
+            planned += usize::from(a.diagnostics.phase as u8 != 0);
+        } else {
+            iters[0] += warm.hqp_solver().solution().iterations[0];
+            iters[1] += cold.hqp_solver().solution().iterations[0];
+        }
+    }
+    println!(
+        "worst relative difference {worst:e}; level-1 iterations held: warm {}, cold {}",
+        iters[0], iters[1]
+    );
+    assert!(worst <= 1e-9, "warm and cold differ by {worst:e}");
+    assert!(iters[0] < iters[1], "{iters:?}");
+    assert!(planned > 1000, "the planner ran for only {planned} steps");
 }
 
 #[test]

@@ -8,7 +8,7 @@ use super::{
     TorqueLimiter,
 };
 use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
-use crate::hqp::{DenseHqp, HqpProblem, LevelStatus};
+use crate::hqp::{DenseHqp, HqpProblem, LevelStatus, WorkingSets};
 use crate::impact::{
     approach_speed_for_impulse, compute_contact_terms, impact_measure, normal_effective_mass,
     ContactWorkspace, MeasureStatus, MeasureWorkspace,
@@ -93,6 +93,10 @@ pub struct ControllerState {
     pub observer: ObserverState,
     /// The impact-sequence planner.
     pub planner: Option<Planner>,
+    /// The HQP's working sets at the end of the last step, the next step's warm start
+    /// ([`DenseHqp::solve_from`]); empty (a cold start) in snapshots that predate it.
+    #[serde(default)]
+    pub hqp_working_sets: WorkingSets,
 }
 
 /// What a step reports besides τ.
@@ -281,6 +285,7 @@ impl Controller {
             effective_mass: 0.0,
             observer: ObserverState::new(n),
             planner: None,
+            hqp_working_sets: WorkingSets::new(&problem.structure()),
         };
         let out = StepOutput {
             tau: vec![0.0; n],
@@ -429,7 +434,18 @@ impl Controller {
             p.validate()
                 .map_err(|e| Error::InvalidProblem(format!("snapshot: {e}")))?;
         }
+        let structure = self.problem.structure();
+        let cold = state.hqp_working_sets.levels.is_empty();
+        if !cold {
+            state
+                .hqp_working_sets
+                .validate(&structure)
+                .map_err(|e| Error::InvalidProblem(format!("snapshot: {e}")))?;
+        }
         self.state = state.clone();
+        if cold {
+            self.state.hqp_working_sets = WorkingSets::new(&structure);
+        }
         Ok(())
     }
 
@@ -881,7 +897,7 @@ impl Controller {
         let n = self.model.nv;
         let st = &mut self.state;
         let d = &mut self.out.diagnostics;
-        match self.hqp.solve(&self.problem) {
+        match self.hqp.solve_from(&self.problem, &mut st.hqp_working_sets) {
             Ok(sol) => {
                 for i in 0..n {
                     let v = sol.chi[i];

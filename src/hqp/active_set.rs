@@ -222,12 +222,16 @@ impl ActiveSet {
     }
 
     /// Minimises `qp` from the feasible point `z` (dim nv), which it overwrites with the result.
-    /// Returns the outcome and the number of iterations. Allocation-free.
+    /// `hint`, if given (one entry per row: −1 at its lower bound, +1 at its upper, 0 free), is
+    /// the working set to try first ([`ActiveSet::warm_start`]); the method's result does not
+    /// depend on it beyond round-off. Returns the outcome and the number of iterations.
+    /// Allocation-free.
     pub(crate) fn solve(
         &mut self,
         qp: &QpView,
         z: &mut [f64],
         tol: &Tolerances,
+        hint: Option<&[i8]>,
     ) -> (QpOutcome, usize) {
         debug_assert!(qp.nv <= self.nv_max && qp.mh <= self.mh_max && qp.nr <= self.row_ok.len());
         let nv = qp.nv;
@@ -250,7 +254,23 @@ impl ActiveSet {
         }
         let mut degenerate = false;
         let mut first = 1;
-        if self.box_only && qp.nr > 0 {
+        if let Some(hint) = hint {
+            self.z_prev[..nv].copy_from_slice(z);
+            if self.warm_start(qp, z, hint, tol.rank, rank_tol, flat_tol) {
+                // At the face's minimiser with W factored: the multipliers decide at once.
+                match self.drop_candidate(qp, mult_tol, false) {
+                    None => return (QpOutcome::Optimal, 1),
+                    Some(k) => self.remove(k),
+                }
+                first = 2;
+            } else {
+                z.copy_from_slice(&self.z_prev[..nv]);
+                self.w_len = 0;
+                self.in_w[..qp.nr].fill(false);
+                self.update_values(qp, z);
+            }
+        }
+        if first == 1 && self.box_only && qp.nr > 0 {
             self.z_prev[..nv].copy_from_slice(z);
             if self.crash_box(qp, z, rank_tol, flat_tol) {
                 if z.iter().all(|v| v.is_finite()) {
@@ -432,6 +452,102 @@ impl ActiveSet {
             }
         }
         true
+    }
+
+    /// Warm start from the working set of a previous, similar problem (`hint`: −1/+1 for a row
+    /// held at its lower/upper bound, 0 free): put those rows in W, project z onto their face
+    /// (the nearest point with `G_W z = bound_W`), and step to the face's minimiser. If that point
+    /// satisfies every other row, it is a valid start for the primal method (feasible, W active
+    /// and independent), usually already optimal: one iteration instead of one per active row.
+    /// Returns false (z and W to be reset by the caller) when the hint does not fit this problem:
+    /// a row unusable or unbounded on its side, W dependent (a repeated coordinate, or a pivot of
+    /// `G_Wᵀ` below `√rank_tolerance`), a flat face, or a minimiser outside another row's bounds.
+    fn warm_start(
+        &mut self,
+        qp: &QpView,
+        z: &mut [f64],
+        hint: &[i8],
+        rank_rel: f64,
+        rank_tol: f64,
+        flat_tol: f64,
+    ) -> bool {
+        let nv = qp.nv;
+        self.w_len = 0;
+        // `free` as scratch until W is factored: 1 marks a column already bounded in W.
+        self.free[..nv].fill(0);
+        for (i, &side) in hint.iter().enumerate().take(qp.nr) {
+            if side == 0 || !self.row_ok[i] {
+                continue;
+            }
+            let bound = if side > 0 { qp.hi[i] } else { qp.lo[i] };
+            let repeated = match self.coord[i] {
+                NOT_COORD => false,
+                j => std::mem::replace(&mut self.free[j], 1) == 1,
+            };
+            if !bound.is_finite() || repeated || self.w_len == nv {
+                return false;
+            }
+            self.add(i, f64::from(side.signum()));
+        }
+        if self.w_len == 0 {
+            return false;
+        }
+        self.factor_working_set(qp);
+        let (w, ld) = (self.w_len, self.nv_max);
+        if self.coord_path {
+            for k in 0..w {
+                let i = self.w_rows[k];
+                let j = self.coord[i];
+                let bound = if self.w_side[k] > 0.0 {
+                    qp.hi[i]
+                } else {
+                    qp.lo[i]
+                };
+                z[j] = bound * qp.rows[i + j * qp.ldr];
+            }
+        } else {
+            let pivot_tol = rank_rel.sqrt();
+            if (0..w).any(|k| self.gw[k + k * ld].abs() <= pivot_tol) {
+                return false;
+            }
+            // z += Q₁ R⁻ᵀ (bound_W − G_W z), with G_Wᵀ = Q₁ R.
+            for k in 0..w {
+                let i = self.w_rows[k];
+                let bound = if self.w_side[k] > 0.0 {
+                    qp.hi[i]
+                } else {
+                    qp.lo[i]
+                };
+                self.u[k] = bound - self.gz[i];
+            }
+            solve_upper_t(&self.gw, ld, w, &mut self.u);
+            self.u[w..nv].fill(0.0);
+            apply_q(&self.gw, ld, nv, &self.tau_g, w, &mut self.u);
+            axpy(1.0, &self.u[..nv], z);
+        }
+        self.update_values(qp, z);
+        if self.face_step(qp, z, rank_tol, flat_tol) != Step::Newton {
+            return false;
+        }
+        axpy(1.0, &self.p[..nv], z);
+        if z.iter().any(|v| !v.is_finite()) {
+            return false;
+        }
+        self.update_values(qp, z);
+        (0..qp.nr).all(|i| {
+            !self.row_ok[i] || self.in_w[i] || (self.gz[i] >= qp.lo[i] && self.gz[i] <= qp.hi[i])
+        })
+    }
+
+    /// The working set the last solve ended with, in [`ActiveSet::solve`]'s `hint` form (one
+    /// entry per row of the last QP, the first `out.len()` of them).
+    pub(crate) fn working_set_into(&self, out: &mut [i8]) {
+        out.fill(0);
+        for (&i, &side) in self.w_rows[..self.w_len].iter().zip(&self.w_side) {
+            if let Some(o) = out.get_mut(i) {
+                *o = if side > 0.0 { 1 } else { -1 };
+            }
+        }
     }
 
     /// `G z` and the residual `H z − g`.

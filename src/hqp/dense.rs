@@ -10,6 +10,7 @@ use super::nullspace::NullSpace;
 use super::problem::{Constraints, HqpProblem, HqpStructure};
 use super::settings::HqpSettings;
 use super::solution::{Carried, HqpSolution, LevelStatus};
+use super::working_set::WorkingSets;
 use crate::Error;
 use nalgebra::{DMatrix, DVector};
 
@@ -34,8 +35,11 @@ use nalgebra::{DMatrix, DVector};
 ///    numerical failure, unbounded) still freezes its task value at the returned point, so the
 ///    levels below cannot worsen it.
 ///
-/// A solve depends on the problem only, never on the solves before it (no warm start), so a
-/// replayed or restored controller reproduces its results bit for bit.
+/// [`DenseHqp::solve`] depends on the problem only, never on the solves before it.
+/// [`DenseHqp::solve_from`] also starts each level from a working set the caller keeps (the
+/// last solve's, in a control loop), which changes the number of iterations, not the optimum
+/// (to round-off); the result depends on the problem and that working set only, so a
+/// controller that keeps the working sets in its state replays bit for bit.
 #[derive(Clone, Debug)]
 pub struct DenseHqp {
     settings: HqpSettings,
@@ -137,6 +141,29 @@ impl DenseHqp {
     /// [`DenseHqp::new`]. Bad input (sizes, non-finite data, crossed bounds) is an `Err`; every
     /// numerical outcome is in the solution's statuses, with a finite χ. Allocation-free.
     pub fn solve(&mut self, problem: &HqpProblem) -> Result<&HqpSolution, Error> {
+        self.solve_with(problem, None)
+    }
+
+    /// As [`DenseHqp::solve`], warm-started: each level's active-set method first tries the
+    /// working set in `warm` (see [`WorkingSets`]; a row that does not fit is dropped, and the
+    /// cold start is the fallback), then `warm` is overwritten with the working sets this solve
+    /// ended with (all free for a level that did not end `Optimal`). With
+    /// [`HqpSettings::warm_start`] false the hint is not used, only recorded. `Err` also if `warm`
+    /// does not fit the structure ([`WorkingSets::validate`]). Allocation-free.
+    pub fn solve_from(
+        &mut self,
+        problem: &HqpProblem,
+        warm: &mut WorkingSets,
+    ) -> Result<&HqpSolution, Error> {
+        warm.validate(&self.structure)?;
+        self.solve_with(problem, Some(warm))
+    }
+
+    fn solve_with(
+        &mut self,
+        problem: &HqpProblem,
+        mut warm: Option<&mut WorkingSets>,
+    ) -> Result<&HqpSolution, Error> {
         self.structure.check(problem)?;
         problem.validate()?;
         self.normalise(problem);
@@ -146,7 +173,8 @@ impl DenseHqp {
         let (phase1, iters) = self.initial_point(problem);
         self.solution.iterations[0] = iters;
         for k in 0..self.structure.level_rows.len() {
-            let status = self.level(problem, k);
+            let hint = warm.as_deref_mut().map(|w| w.levels[k].as_mut_slice());
+            let status = self.level(problem, k, hint);
             self.solution.status[k] = match (k, phase1, status) {
                 (0, Some(s), LevelStatus::Optimal) => s,
                 (_, _, LevelStatus::Optimal) if self.carried.relaxed => LevelStatus::Infeasible,
@@ -391,7 +419,7 @@ impl DenseHqp {
             ht: None,
         };
         let tol = self.tolerances();
-        let out = self.active.solve(&qp, &mut self.zvec, &tol);
+        let out = self.active.solve(&qp, &mut self.zvec, &tol, None);
         self.chi0.copy_from_slice(&self.zvec[..n]);
         clamp_box(&mut self.chi0, c.lower.as_slice(), c.upper.as_slice());
         out
@@ -425,9 +453,15 @@ impl DenseHqp {
         }
     }
 
-    /// Step 3 for level k: solve its reduced QP from χ₀, move χ₀ to its optimum and carry the
-    /// optimality equalities down by shrinking Z.
-    fn level(&mut self, problem: &HqpProblem, k: usize) -> LevelStatus {
+    /// Step 3 for level k: solve its reduced QP from χ₀ (trying the working set `hint` first, then
+    /// recording the final one in it), move χ₀ to its optimum and carry the optimality equalities
+    /// down by shrinking Z.
+    fn level(
+        &mut self,
+        problem: &HqpProblem,
+        k: usize,
+        mut hint: Option<&mut [i8]>,
+    ) -> LevelStatus {
         let (n, mc, _) = self.sizes();
         let (ldh, ldr) = (self.mh_max, self.nr_max);
         let level = &problem.levels[k];
@@ -520,8 +554,15 @@ impl DenseHqp {
                 }),
             };
             let tol = self.tolerances();
-            let (outcome, iters) = self.active.solve(&qp, &mut self.zvec, &tol);
+            let start = hint.as_deref().filter(|_| self.settings.warm_start);
+            let (outcome, iters) = self.active.solve(&qp, &mut self.zvec, &tol, start);
             self.solution.iterations[k] += iters;
+            if let Some(h) = hint.take() {
+                match outcome {
+                    QpOutcome::Optimal => self.active.working_set_into(h),
+                    _ => h.fill(0),
+                }
+            }
             // χ₀ ← χ₀ + Z z*, clamped against round-off into the box (never relaxed).
             let mut moved = std::mem::take(&mut self.tmp_m);
             matvec(&self.ns.z, n, n, r, &self.zvec, &mut moved);
@@ -561,6 +602,10 @@ impl DenseHqp {
             self.carried.has_perp[k] = has_perp;
             status
         };
+        if let Some(h) = hint {
+            // The level did not run its active-set method (nothing left to fix, or bad data).
+            h.fill(0);
+        }
         self.carried.chi_star.as_mut_slice()[k * n..(k + 1) * n].copy_from_slice(&self.chi0);
         status
     }

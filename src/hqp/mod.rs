@@ -58,9 +58,11 @@ mod nullspace;
 mod problem;
 mod settings;
 mod solution;
+mod working_set;
 
 pub use clarabel::ClarabelHqp;
 pub use dense::DenseHqp;
 pub use problem::{Constraints, HqpProblem, HqpStructure, Level};
 pub use settings::HqpSettings;
 pub use solution::{HqpSolution, LevelStatus};
+pub use working_set::WorkingSets;

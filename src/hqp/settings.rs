@@ -21,6 +21,10 @@ pub struct HqpSettings {
     pub rank_tolerance: f64,
     /// Relative threshold (to the gradient's scale) below which a wrong-signed multiplier still counts as optimal. Default 1e-11.
     pub optimality_tolerance: f64,
+    /// Whether [`super::DenseHqp::solve_from`] starts each level from the working set it is given
+    /// (the controller's previous period); false: every solve starts cold, the working sets are
+    /// only recorded. Default true.
+    pub warm_start: bool,
 }
 
 impl Default for HqpSettings {
@@ -30,6 +34,7 @@ impl Default for HqpSettings {
             feasibility_tolerance: 1e-9,
             rank_tolerance: 1e-10,
             optimality_tolerance: 1e-11,
+            warm_start: true,
         }
     }
 }

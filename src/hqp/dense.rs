@@ -3,8 +3,7 @@
 
 use super::active_set::{frobenius, ActiveSet, HtFactor, QpOutcome, QpView, Tolerances};
 use super::linalg::{
-    apply_q, apply_qt, dot, matmul, matvec, matvec_t, norm, qr, solve_upper_t, ColMajor,
-    ColMajorMut,
+    apply_q, apply_qt, dot, matvec, norm, qr, solve_upper_t, ColMajor, ColMajorMut,
 };
 use super::nullspace::NullSpace;
 use super::problem::{Constraints, HqpProblem, HqpStructure};
@@ -474,16 +473,16 @@ impl DenseHqp {
                 break 'solve LevelStatus::Optimal;
             }
             // H = A Z, g = b − A χ₀, c = Zᵀ ℓ.
-            matmul(
+            self.ns.right_multiply(
                 ColMajor::new(level.a.as_slice(), m, m, n),
-                ColMajor::new(&self.ns.z, n, n, r),
                 ColMajorMut::new(&mut self.hbuf, ldh, m, r),
             );
             matvec(level.a.as_slice(), m, m, n, &self.chi0, &mut self.gbuf);
             for (g, b) in self.gbuf[..m].iter_mut().zip(level.b.iter()) {
                 *g = b - *g;
             }
-            matvec_t(&self.ns.z, n, n, r, level.linear.as_slice(), &mut self.cbuf);
+            self.ns
+                .transpose_times(level.linear.as_slice(), &mut self.cbuf);
             let h_norm = frobenius(&self.hbuf, ldh, m, r);
             let gamma = h_norm * norm(&self.gbuf[..m]) + norm(&self.cbuf[..r]);
             if !gamma.is_finite() {
@@ -521,9 +520,8 @@ impl DenseHqp {
                 self.hi[i] = c.upper[i] - self.chi0[i];
             }
             if mc > 0 {
-                matmul(
+                self.ns.right_multiply(
                     ColMajor::new(&self.cbar, mc, mc, n),
-                    ColMajor::new(&self.ns.z, n, n, r),
                     ColMajorMut::new(&mut self.rows[n..], ldr, mc, r),
                 );
                 matvec(&self.cbar, mc, mc, n, &self.chi0, &mut self.tmp_m);
@@ -565,7 +563,7 @@ impl DenseHqp {
             }
             // χ₀ ← χ₀ + Z z*, clamped against round-off into the box (never relaxed).
             let mut moved = std::mem::take(&mut self.tmp_m);
-            matvec(&self.ns.z, n, n, r, &self.zvec, &mut moved);
+            self.ns.times(&self.zvec, &mut moved);
             for (x, d) in self.chi0.iter_mut().zip(&moved) {
                 *x += d;
             }
@@ -589,7 +587,7 @@ impl DenseHqp {
                 v[rank..r].copy_from_slice(&self.tmp_n[rank..r]);
                 apply_q(&self.ht, n, r, &self.tau_h, rank, v);
                 let perp = &mut self.carried.perp.as_mut_slice()[k * n..(k + 1) * n];
-                matvec(&self.ns.z, n, n, r, v, perp);
+                self.ns.times(v, perp);
                 let s = 1.0 / norm(perp);
                 for p in perp.iter_mut() {
                     *p *= s;

@@ -15,6 +15,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from conftest import ROOT, binary, fmu_path
 
 IMPACT_KEYS = {
@@ -80,7 +82,33 @@ def test_short_experiment_through_the_whole_pipeline(tmp_path: Path) -> None:
             assert abs(peak - desired) <= 0.1 * desired, f"{name}: {peak:.2f} N for {desired} N"
     w = [phases[p]["impacts"][0]["w_at_contact"] for p in ("without", "with")]
     assert w[1] > w[0], f"w at contact {w[0]} without, {w[1]} with pre-configuration"
+    commands = summary["commands"]
+    assert commands["missed"] == 0 and commands["applied"] == commands["steps"] > 0, commands
     md = (out / "summary.md").read_text()
     assert "29.05" in md and "What agrees, what differs" in md
+    assert f"{commands['steps']} control periods, {commands['steps']} of the FMU's commands applied, 0 missed" in md
     png = (out / "figure.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000
+
+
+def test_a_loop_that_missed_commands_is_refused(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run whose node held instead of applying some of the controller's commands (a starved machine) is not
+    the controller's run: closed_loop refuses it and says how many were missed; a clean one passes through."""
+    from preimpact_nodes import experiment, launch
+
+    def fake_loop(missed: int) -> Any:
+        def run_loop(*args: Any, **kwargs: Any) -> launch.LoopResult:
+            stats = {"steps": 100, "applied": 100 - missed, "missed": missed}
+            return launch.LoopResult(0, {}, {"panda0": 0}, {"panda0": stats}, wall_s=1.0)
+
+        return run_loop
+
+    monkeypatch.setattr(experiment, "read_record", lambda path: {})
+    monkeypatch.setattr(experiment, "read_physics", lambda path: {})
+    plant = experiment.Plant(0.75)
+    monkeypatch.setattr(launch, "run_loop", fake_loop(3))
+    with pytest.raises(experiment.ExperimentError, match="missed 3 of 100 commands"):
+        experiment.closed_loop(tmp_path, tmp_path / "run.json", plant)
+    monkeypatch.setattr(launch, "run_loop", fake_loop(0))
+    loop = experiment.closed_loop(tmp_path, tmp_path / "run.json", plant)
+    assert loop.commands == {"steps": 100, "applied": 100, "missed": 0}

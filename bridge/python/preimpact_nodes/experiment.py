@@ -251,6 +251,7 @@ class Loop:
     record: dict[str, Array]
     physics: dict[str, Array]
     wall_s: float
+    commands: dict[str, int]  # the node's steps, applied and missed commands
 
 
 class ExperimentError(RuntimeError):
@@ -270,7 +271,19 @@ def closed_loop(out: Path, run: Path, plant: Plant, timeout_s: float = 900.0) ->
         raise ExperimentError(
             f"the loop in {out} failed: bridge exit {result.bridge_status}, node {result.node_status}\n{tail}\n{node}"
         )
-    return Loop(out, read_record(out / "panda0.fmu.csv"), read_physics(physics), result.wall_s)
+    stats = result.node_stats.get("panda0")
+    if stats is None:
+        raise ExperimentError(f"the loop in {out} left no node statistics (panda0-stats.json)")
+    commands = {k: int(stats[k]) for k in ("steps", "applied", "missed")}
+    if commands["missed"] or commands["applied"] != commands["steps"]:
+        # A missed period is one the node held instead of applying the controller's command: the run
+        # is then not the controller's, and its impacts are not evidence.
+        raise ExperimentError(
+            f"the loop in {out} missed {commands['missed']} of {commands['steps']} commands "
+            f"({commands['applied']} applied; the node held for the others): a starved machine, not the "
+            "controller. Rerun with the machine less loaded."
+        )
+    return Loop(out, read_record(out / "panda0.fmu.csv"), read_physics(physics), result.wall_s, commands)
 
 
 def read_record(path: Path) -> dict[str, Array]:
@@ -572,6 +585,13 @@ def summary_md(summary: dict[str, Any]) -> str:
     wo, wi = ph.get("without"), ph.get("with")
     lines = [f"# {summary['experiment']}: {summary['payload_kg']} kg rotor, {summary['simulator']}", ""]
     cal, mp = summary["calibration"], summary["map"]
+    if "commands" in summary:
+        c = summary["commands"]
+        lines += [
+            f"Closed loop: {c['steps']} control periods, {c['applied']} of the FMU's commands applied, "
+            f"{c['missed']} missed (a run with a missed command is refused).",
+            "",
+        ]
     lines += [
         f"Gains: `{summary['gains']}`. {summary['gains_note']}",
         "",
@@ -813,6 +833,7 @@ def run_experiment(
         "t_m_s": schedule.t_m,
         "phases": phases,
         "loop_wall_s": loop.wall_s,
+        "commands": loop.commands,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text(summary_md(summary))

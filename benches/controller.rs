@@ -11,6 +11,7 @@ use preimpact::control::{Controller, PreconfigurationSettings, Scenario, Targets
 use preimpact::impact::{impact_measure, MeasureWorkspace};
 use preimpact::{sample_models, Data};
 use std::hint::black_box;
+use std::time::Instant;
 use support::percentiles;
 
 const READY: [f64; 7] = [0.0, -0.2, 0.0, -2.2, 0.0, 2.0, 0.785];
@@ -44,70 +45,126 @@ fn cold_scenario() -> Scenario {
     s
 }
 
-/// Steps `ctl` with q = q* (perfect tracking) `steps` times; prints and returns the p50 [µs].
-fn tracking(ctl: &mut Controller, name: &str, steps: usize, targets: &Targets) -> f64 {
-    let mut q = READY;
-    let mut t = 0.0;
-    let (p50, _) = percentiles(name, 1, steps, |_| {
-        let out = ctl
-            .step(t, black_box(&q), &[0.0; 7], targets)
+/// One controller in a loop: q = q* (perfect tracking) or q held at [`FMU_READY`].
+struct Loop {
+    ctl: Controller,
+    targets: Targets,
+    held: bool,
+    q: [f64; 7],
+    t: f64,
+    steps: usize,
+    level1_iterations: usize,
+}
+
+impl Loop {
+    fn new(scenario: Scenario, held: bool) -> Self {
+        let targets = Targets {
+            impact_position: [0.5, 0.0, if held { 0.0 } else { 0.1 }],
+            impact_request: 1,
+            impact_repetitions: if held { 1 } else { 1000 },
+            ..Targets::default()
+        };
+        let ctl = Controller::new(scenario).expect("default scenario");
+        let q = if held { FMU_READY } else { READY };
+        Self {
+            ctl,
+            targets,
+            held,
+            q,
+            t: 0.0,
+            steps: 0,
+            level1_iterations: 0,
+        }
+    }
+
+    fn step(&mut self) {
+        let out = self
+            .ctl
+            .step(self.t, black_box(&self.q), &[0.0; 7], &self.targets)
             .expect("valid state");
-        q.copy_from_slice(&out.diagnostics.q_star);
-        t += 1e-3;
-    });
-    p50
+        if !self.held {
+            self.q.copy_from_slice(&out.diagnostics.q_star);
+        }
+        self.level1_iterations += self.ctl.hqp_solver().solution().iterations[0];
+        self.steps += 1;
+        self.t += 1e-3;
+    }
+}
+
+/// Steps `a` and `b` alternately (which goes first alternates too), timing every call, so that
+/// load changes during the run hit both alike; prints p50/p99 of each, returns both p50s [µs].
+fn interleaved(names: [&str; 2], loops: [&mut Loop; 2], samples: usize) -> [f64; 2] {
+    let [a, b] = loops;
+    for _ in 0..5000 {
+        a.step();
+        b.step();
+    }
+    let mut times = [Vec::with_capacity(samples), Vec::with_capacity(samples)];
+    for s in 0..samples {
+        for i in [s % 2, 1 - s % 2] {
+            let l = if i == 0 { &mut *a } else { &mut *b };
+            let t0 = Instant::now();
+            l.step();
+            times[i].push(t0.elapsed().as_secs_f64() * 1e6);
+        }
+    }
+    let mut p50s = [0.0; 2];
+    for (i, t) in times.iter_mut().enumerate() {
+        t.sort_by(f64::total_cmp);
+        let p = |x: f64| t[((t.len() - 1) as f64 * x) as usize];
+        p50s[i] = p(0.5);
+        println!(
+            "{:<36} p50 {:>9.3} µs   p99 {:>9.3} µs   (per call, interleaved with the other)",
+            names[i],
+            p(0.5),
+            p(0.99)
+        );
+    }
+    p50s
 }
 
 fn main() {
-    let targets = Targets {
-        impact_position: [0.5, 0.0, 0.1],
-        impact_request: 1,
-        impact_repetitions: 1000,
-        ..Targets::default()
-    };
-    // A perfectly tracking robot (q = q*), so the planner runs its sequence during the bench.
-    let mut ctl = Controller::new(held_scenario()).expect("default scenario");
-    let p50 = tracking(&mut ctl, "controller step", 200_000, &targets);
-    println!(
-        "  (phase at the end: {:?}, impacts {:?})",
-        ctl.output().diagnostics.phase,
-        ctl.output().diagnostics.impacts
+    // A perfectly tracking robot (q = q*), so the planner runs its sequence during the bench;
+    // beside it, in the same run, the same with every period's HQP solved cold.
+    let (mut warm, mut cold) = (
+        Loop::new(held_scenario(), false),
+        Loop::new(cold_scenario(), false),
     );
-    // The same with every period's HQP solved cold (no warm start): the baseline of this run.
-    let mut cold = Controller::new(cold_scenario()).expect("default scenario");
-    let c50 = tracking(&mut cold, "  step, HQP cold (baseline)", 200_000, &targets);
-    println!("  ratio cold / warm (p50): {:.2}×", c50 / p50);
+    let [p50, c50] = interleaved(
+        ["controller step", "  step, HQP cold (baseline)"],
+        [&mut warm, &mut cold],
+        200_000,
+    );
+    println!(
+        "  (phase at the end: {:?}, impacts {:?}); ratio cold / warm (p50): {:.2}×",
+        warm.ctl.output().diagnostics.phase,
+        warm.ctl.output().diagnostics.impacts,
+        c50 / p50
+    );
 
     // The FMU benchmark's operating point (scripts/bench_fmu.py): q held at its READY pose with
     // q̇ = 0 while q* follows the plan, so the FMU's "ours − passthrough" can be told apart into
     // the controller's work at that point and the FMU's own overhead. Bounds stay active here,
     // which is where the warm start saves iterations.
-    for (name, scenario) in [
-        ("  step, q held at the FMU bench's pose", held_scenario()),
-        ("  step, q held, HQP cold (baseline)", cold_scenario()),
-    ] {
-        let mut held = Controller::new(scenario).expect("default scenario");
-        let fmu_targets = Targets {
-            impact_position: [0.5, 0.0, 0.0],
-            impact_request: 1,
-            ..Targets::default()
-        };
-        let mut t = 0.0;
-        let (mut iterations, mut steps) = (0, 0);
-        percentiles(name, 1, 50_000, |_| {
-            black_box(
-                held.step(t, black_box(&FMU_READY), &[0.0; 7], &fmu_targets)
-                    .expect("valid state"),
-            );
-            iterations += held.hqp_solver().solution().iterations[0];
-            steps += 1;
-            t += 1e-3;
-        });
-        println!(
-            "    level-1 active-set iterations per step: {:.2}",
-            iterations as f64 / steps as f64
-        );
-    }
+    let (mut hw, mut hc) = (
+        Loop::new(held_scenario(), true),
+        Loop::new(cold_scenario(), true),
+    );
+    let [h50, hc50] = interleaved(
+        [
+            "  step, q held at the FMU bench's pose",
+            "  step, q held, HQP cold (baseline)",
+        ],
+        [&mut hw, &mut hc],
+        50_000,
+    );
+    println!(
+        "    level-1 active-set iterations per step: warm {:.2}, cold {:.2}; ratio cold / warm (p50): {:.2}×",
+        hw.level1_iterations as f64 / hw.steps as f64,
+        hc.level1_iterations as f64 / hc.steps as f64,
+        hc50 / h50
+    );
+    let ctl = warm.ctl;
 
     // The parts.
     let model = sample_models::panda();

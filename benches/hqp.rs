@@ -7,13 +7,25 @@
 //!
 //! `cargo bench --bench hqp` prints p50/p99/min per call for both, measured in batches after a
 //! warm-up, and the ratio of the medians.
+//!
+//! Then the **scaling** section (issue 15): the engine beyond the Panda's size. Seeded random
+//! strict 3-level problems with n ∈ {7, 14, 30, 60, 120} variables, level rows n/2, n/3 and n/2
+//! (level 3 over-determines what is left, so χ is unique and every method can be compared on
+//! it), n/4 general rows and box bounds, targets beyond the bounds so that a realistic share
+//! of bounds and rows is active at the optimum (printed). For each n: p50/p99 of the dense
+//! path with today's kernels and with faer's (both forced, to show the crossover), Clarabel
+//! with QDLDL and with faer's sparse LDLᵀ; then the log-log slope of p50 against n. Every
+//! method's χ is checked against the dense native one, so the benchmark fails if they disagree.
 
 use nalgebra::{DMatrix, DVector, Matrix6xX};
 use preimpact::algorithm::{forward_kinematics, frame_jacobian};
-use preimpact::hqp::{ClarabelHqp, DenseHqp, HqpProblem, HqpSettings, LevelStatus};
+use preimpact::hqp::{
+    ClarabelHqp, DenseHqp, DenseKernels, HqpProblem, HqpSettings, KktSolver, LevelStatus,
+    FAER_MIN_VARIABLES,
+};
 use preimpact::{sample_models, Data};
 use std::hint::black_box;
-use support::percentiles;
+use support::{percentiles, percentiles_after};
 
 mod support;
 
@@ -78,6 +90,173 @@ fn main() {
         });
         println!("  ratio Clarabel / dense (p50): {:.1}×", c50 / d50);
     }
+    scaling(settings);
+}
+
+/// Sizes of the scaling section.
+const SIZES: [usize; 5] = [7, 14, 30, 60, 120];
+
+/// The scaling table and the log-log slopes (see the module docs).
+fn scaling(settings: HqpSettings) {
+    // Level 1 alone can have up to n active constraints: room for that many active-set steps.
+    let settings = HqpSettings {
+        max_iterations: 1_000,
+        ..settings
+    };
+    println!(
+        "\nScaling: random strict 3-level problems (rows n/2, n/3, n/2; n/4 general rows; box), \
+         p50/p99 per solve in µs (single solves, cycling through the problems); max_iterations 1000; \
+         Auto uses faer from n = {FAER_MIN_VARIABLES}:"
+    );
+    println!(
+        "{:>4} {:>5} {:>9} | {:>19} | {:>19} | {:>19} | {:>19}",
+        "n", "rows", "active", "dense native", "dense faer", "Clarabel QDLDL", "Clarabel faer"
+    );
+    let mut p50 = [[0.0; 4]; SIZES.len()];
+    for (row, &n) in SIZES.iter().enumerate() {
+        let problems: Vec<HqpProblem> = {
+            let mut rng = Rng(15 + n as u64);
+            (0..if n <= 30 { 16 } else { 8 })
+                .map(|_| scaled_problem(&mut rng, n))
+                .collect()
+        };
+        let mut native = DenseHqp::with_kernels(&problems[0], settings, DenseKernels::Native)
+            .expect("structure");
+        let mut faer =
+            DenseHqp::with_kernels(&problems[0], settings, DenseKernels::Faer).expect("structure");
+        let mut qdldl = ClarabelHqp::with_kkt_solver(&problems[0], settings, KktSolver::Qdldl)
+            .expect("structure");
+        let mut cfaer = ClarabelHqp::with_kkt_solver(&problems[0], settings, KktSolver::Faer)
+            .expect("structure");
+        let (mut bounds, mut general) = (0.0, 0.0);
+        let mut failed = [0usize; 2];
+        for p in &problems {
+            let s = native.solve(p).expect("valid").clone();
+            assert!(s.all_optimal(), "n = {n}: {:?}", s.status);
+            assert_eq!(native.free_dimension(), 0, "n = {n}: χ not unique");
+            let scale = 1.0 + s.chi.amax();
+            let gap = (&faer.solve(p).expect("valid").chi - &s.chi).amax();
+            assert!(gap <= 1e-8 * scale, "n = {n}: dense faer off by {gap:e}");
+            for (f, (name, c)) in [("QDLDL", &mut qdldl), ("faer", &mut cfaer)]
+                .into_iter()
+                .enumerate()
+            {
+                let sc = c.solve(p).expect("valid");
+                // Clarabel can stop short (iteration limit, almost-infeasible) on the larger
+                // degenerate levels: counted and printed, not compared.
+                if !sc.status.iter().all(|s| *s == LevelStatus::Optimal) {
+                    failed[f] += 1;
+                    continue;
+                }
+                let gap = (&sc.chi - &s.chi).amax();
+                assert!(
+                    gap <= 1e-5 * scale,
+                    "n = {n}: Clarabel {name} off by {gap:e}"
+                );
+            }
+            let c = &p.constraints;
+            let near = |v: f64, b: f64| (v - b).abs() <= 1e-9 * (1.0 + b.abs());
+            bounds += (0..n)
+                .filter(|&i| near(s.chi[i], c.lower[i]) || near(s.chi[i], c.upper[i]))
+                .count() as f64;
+            let cx = &c.c * &s.chi;
+            general += (0..cx.len())
+                .filter(|&j| near(cx[j], c.c_lower[j]) || near(cx[j], c.c_upper[j]))
+                .count() as f64;
+        }
+        let count = problems.len() as f64;
+        let rows: usize = problems[0].levels.iter().map(|l| l.a.nrows()).sum();
+        let quiet = |name: &str| format!("  n = {n:>3} {name}");
+        // Samples (single solves) shrink with n so that the whole section stays near a minute;
+        // every method sees the problems in the same order.
+        let dense_samples = (2_000_000 / (n * n * n)).clamp(16, 2_000);
+        let clar_samples = (100_000 / (n * n * n)).clamp(8, 300);
+        let time = |name: &str, samples: usize, f: &mut dyn FnMut(&HqpProblem)| {
+            let warm_up = problems.len();
+            percentiles_after(&quiet(name), warm_up, 1, samples, |k| {
+                f(&problems[k % problems.len()])
+            })
+        };
+        let t = [
+            time("dense native", dense_samples, &mut |p| {
+                black_box(&native.solve(black_box(p)).expect("valid").chi);
+            }),
+            time("dense faer", dense_samples, &mut |p| {
+                black_box(&faer.solve(black_box(p)).expect("valid").chi);
+            }),
+            time("Clarabel QDLDL", clar_samples, &mut |p| {
+                black_box(&qdldl.solve(black_box(p)).expect("valid").chi);
+            }),
+            time("Clarabel faer", clar_samples, &mut |p| {
+                black_box(&cfaer.solve(black_box(p)).expect("valid").chi);
+            }),
+        ];
+        println!(
+            "{n:>4} {rows:>5} {:>4.1}+{:<4.1} | {}   (Clarabel not optimal on {} / {} of {})",
+            bounds / count,
+            general / count,
+            t.iter()
+                .map(|(a, b)| format!("{a:>8.1} / {b:>8.1}"))
+                .collect::<Vec<_>>()
+                .join(" | "),
+            failed[0],
+            failed[1],
+            problems.len()
+        );
+        for (dst, (a, _)) in p50[row].iter_mut().zip(t) {
+            *dst = a;
+        }
+    }
+    // Least-squares slope of log p50 against log n.
+    let names = [
+        "dense native",
+        "dense faer",
+        "Clarabel QDLDL",
+        "Clarabel faer",
+    ];
+    let x: Vec<f64> = SIZES.iter().map(|&n| (n as f64).ln()).collect();
+    let xm = x.iter().sum::<f64>() / x.len() as f64;
+    for (m, name) in names.iter().enumerate() {
+        let y: Vec<f64> = p50.iter().map(|r| r[m].ln()).collect();
+        let ym = y.iter().sum::<f64>() / y.len() as f64;
+        let num: f64 = x.iter().zip(&y).map(|(a, b)| (a - xm) * (b - ym)).sum();
+        let den: f64 = x.iter().map(|a| (a - xm) * (a - xm)).sum();
+        println!("  log-log slope of p50 vs n, {name:<15}: {:.2}", num / den);
+    }
+    let ratios: Vec<String> = SIZES
+        .iter()
+        .zip(&p50)
+        .map(|(n, r)| format!("n = {n}: {:.2}", r[1] / r[0]))
+        .collect();
+    println!("  dense faer / native (p50): {}", ratios.join(", "));
+}
+
+/// One strict 3-level problem of n variables (see the module docs): level rows n/2, n/3, n/2,
+/// n/4 general rows, box ±(0.5..1.5); level targets `A χ_d` with χ_d up to twice the box, so
+/// that bounds are active; general rows with bounds ±(0.2..1) · ‖row‖, so 0 is feasible.
+fn scaled_problem(rng: &mut Rng, n: usize) -> HqpProblem {
+    let rows = [n.div_ceil(2), n.div_ceil(3), n.div_ceil(2)];
+    let mc = n.div_ceil(4);
+    let mut p = HqpProblem::new(n, &rows, mc, 0).expect("structure");
+    let c = &mut p.constraints;
+    for i in 0..n {
+        let w = 0.5 + rng.unit();
+        c.lower[i] = -w;
+        c.upper[i] = w;
+    }
+    c.c = DMatrix::from_fn(mc, n, |_, _| rng.sym());
+    for j in 0..mc {
+        let w = (0.2 + 0.8 * rng.unit()) * c.c.row(j).norm();
+        c.c_lower[j] = -w;
+        c.c_upper[j] = w;
+    }
+    for level in p.levels.iter_mut() {
+        let m = level.a.nrows();
+        level.a = DMatrix::from_fn(m, n, |_, _| rng.sym());
+        let target = DVector::from_fn(n, |_, _| 2.0 * rng.sym());
+        level.b = &level.a * target;
+    }
+    p
 }
 
 /// SplitMix64, so that the fixtures are the same on every run.

@@ -8,7 +8,10 @@ mod hqp_common;
 
 use hqp_common::*;
 use nalgebra::{DMatrix, DVector};
-use preimpact::hqp::{ClarabelHqp, DenseHqp, HqpProblem, HqpSettings, HqpSolution, LevelStatus};
+use preimpact::hqp::{
+    ClarabelHqp, DenseHqp, DenseKernels, HqpProblem, HqpSettings, HqpSolution, KktSolver,
+    LevelStatus, FAER_MIN_VARIABLES,
+};
 use preimpact::Error;
 use proptest::prelude::*;
 
@@ -872,4 +875,194 @@ fn linear_levels_match_clarabel() {
     }
     report("linear levels", &t);
     assert!(t.reference_failed * 50 <= t.problems, "{t:?}");
+}
+
+/// Dense solves of one problem with native and faer kernels: the same statuses, free dimension
+/// and relaxation, and χ equal to round-off (the kernels are different floating-point
+/// factorisations of the same matrices).
+fn compare_kernels(p: &HqpProblem) -> f64 {
+    // Room for the active-set steps of levels with up to n active constraints.
+    let settings = HqpSettings {
+        max_iterations: 1_000,
+        ..HqpSettings::default()
+    };
+    let mut native = DenseHqp::with_kernels(p, settings, DenseKernels::Native).expect("structure");
+    let mut faer = DenseHqp::with_kernels(p, settings, DenseKernels::Faer).expect("structure");
+    let sn = native.solve(p).expect("valid").clone();
+    let sf = faer.solve(p).expect("valid").clone();
+    assert_eq!(sn.status, sf.status, "n = {}", p.n);
+    assert_eq!(
+        native.free_dimension(),
+        faer.free_dimension(),
+        "n = {}",
+        p.n
+    );
+    assert_eq!(native.relaxed(), faer.relaxed());
+    let size = 1.0 + sn.chi.amax();
+    for k in 0..p.levels.len() {
+        let gap = (sn.objective[k] - sf.objective[k]).abs() / scale(p, k);
+        assert!(
+            gap <= 1e-9,
+            "n = {}, level {k}: objectives differ by {gap:e}",
+            p.n
+        );
+    }
+    let gap = (&sn.chi - &sf.chi).amax() / size;
+    if native.free_dimension() == 0 {
+        assert!(gap <= 1e-8, "n = {}: χ differs by {gap:e}", p.n);
+    }
+    gap
+}
+
+/// faer's kernels give today's results, below the crossover (forced, on the Panda-shaped
+/// families) and above it (random large problems with equalities, rank-deficient levels, linear
+/// terms, and inconsistent constraints).
+#[test]
+fn faer_kernels_match_native_kernels() {
+    let mut rng = Rng(1515);
+    let mut worst: f64 = 0.0;
+    for _ in 0..300 {
+        worst = worst.max(compare_kernels(&mixed_problem(&mut rng)));
+    }
+    for kind in 0..DEGENERATE_KINDS.len() {
+        for _ in 0..20 {
+            worst = worst.max(compare_kernels(&degenerate_problem(&mut rng, kind)));
+        }
+    }
+    for &n in &[14, 30, 45, 60, 90] {
+        for case in 0..12 {
+            let eq = if case % 3 == 1 { n / 10 } else { 0 };
+            let mut p = large_problem(&mut rng, n, eq, case % 2 == 1, (case % 3) as u8);
+            if case == 11 {
+                // Inconsistent general rows: the relaxation path.
+                let r = p.constraints.c.row(0).into_owned();
+                p.constraints.c.set_row(1, &r);
+                p.constraints.c_lower[1] = p.constraints.c_upper[0] + 1.0;
+                p.constraints.c_upper[1] = p.constraints.c_upper[0] + 2.0;
+            }
+            worst = worst.max(compare_kernels(&p));
+        }
+    }
+    println!("faer vs native kernels: max |Δχ|/(1 + |χ|∞) {worst:.1e}");
+}
+
+/// `DenseKernels::Auto` picks faer from FAER_MIN_VARIABLES variables up and today's kernels
+/// below, bit for bit the forced choice in each case; `DenseHqp::new` is today's kernels.
+#[test]
+fn auto_kernels_switch_at_the_crossover() {
+    let mut rng = Rng(16);
+    let settings = HqpSettings {
+        max_iterations: 1_000,
+        ..HqpSettings::default()
+    };
+    for n in [FAER_MIN_VARIABLES - 1, FAER_MIN_VARIABLES, 7] {
+        let p = large_problem(&mut rng, n, 0, false, 0);
+        let solve = |k: DenseKernels| {
+            DenseHqp::with_kernels(&p, settings, k)
+                .expect("structure")
+                .solve(&p)
+                .expect("valid")
+                .clone()
+        };
+        let forced = if n >= FAER_MIN_VARIABLES {
+            DenseKernels::Faer
+        } else {
+            DenseKernels::Native
+        };
+        assert_eq!(solve(DenseKernels::Auto), solve(forced), "n = {n}");
+        let new = DenseHqp::new(&p, settings)
+            .expect("structure")
+            .solve(&p)
+            .expect("valid")
+            .clone();
+        assert_eq!(new, solve(DenseKernels::Native), "n = {n}");
+    }
+}
+
+/// Above the crossover the dense path on faer's kernels matches the Clarabel reference: the same
+/// level optima, and the same χ where the cascade pins it.
+#[test]
+fn large_problems_on_faer_match_clarabel() {
+    let mut rng = Rng(60);
+    let settings = HqpSettings {
+        max_iterations: 1_000,
+        ..HqpSettings::default()
+    };
+    let mut compared = 0;
+    for case in 0..8 {
+        let n = if case < 4 { 40 } else { 60 };
+        let eq = if case % 2 == 1 { 3 } else { 0 };
+        let p = large_problem(&mut rng, n, eq, case % 4 == 2, (case % 3) as u8);
+        let mut dense =
+            DenseHqp::with_kernels(&p, settings, DenseKernels::Faer).expect("structure");
+        let sd = dense.solve(&p).expect("valid").clone();
+        assert!(sd.all_optimal(), "{:?}", sd.status);
+        let sc = ClarabelHqp::new(&p, settings)
+            .expect("structure")
+            .solve(&p)
+            .expect("valid")
+            .clone();
+        if !sc.status.iter().all(|s| *s == LevelStatus::Optimal) {
+            continue;
+        }
+        compared += 1;
+        for k in 0..p.levels.len() {
+            let gap = (sd.objective[k] - sc.objective[k]) / scale(&p, k);
+            assert!(
+                gap <= TOL,
+                "level {k}: dense {} Clarabel {}",
+                sd.objective[k],
+                sc.objective[k]
+            );
+        }
+        if dense.free_dimension() == 0 {
+            let gap = (&sd.chi - &sc.chi).amax();
+            assert!(
+                gap <= 1e2 * TOL * (1.0 + sd.chi.amax()),
+                "χ differs by {gap:e}"
+            );
+        }
+    }
+    assert!(compared >= 6, "Clarabel optimal on only {compared} of 8");
+}
+
+/// Clarabel with faer's sparse LDLᵀ solves the same QPs as with QDLDL: the same statuses and
+/// the same solution to the comparisons' tolerance (where both end optimal).
+#[test]
+fn clarabel_faer_kkt_matches_qdldl() {
+    let mut rng = Rng(1516);
+    let settings = HqpSettings::default();
+    let mut problems: Vec<HqpProblem> = (0..60).map(|_| mixed_problem(&mut rng)).collect();
+    problems.extend((0..4).map(|k| large_problem(&mut rng, 30, k % 2, k == 2, (k % 3) as u8)));
+    problems.push(infeasible_problem(&mut rng, 0));
+    let mut differing = 0;
+    for p in &problems {
+        let a = ClarabelHqp::with_kkt_solver(p, settings, KktSolver::Qdldl)
+            .expect("structure")
+            .solve(p)
+            .expect("valid")
+            .clone();
+        let mut faer =
+            ClarabelHqp::with_kkt_solver(p, settings, KktSolver::Faer).expect("structure");
+        let b = faer.solve(p).expect("valid").clone();
+        if a.status != b.status {
+            // Round-off can move an interior-point method across its iteration limit.
+            differing += 1;
+            continue;
+        }
+        for k in 0..p.levels.len() {
+            let gap = (a.objective[k] - b.objective[k]).abs() / scale(p, k);
+            assert!(gap <= TOL, "level {k}: objectives differ by {gap:e}");
+        }
+        let gap = (&a.chi - &b.chi).amax();
+        assert!(
+            gap <= 1e2 * TOL * (1.0 + a.chi.amax()),
+            "χ differs by {gap:e}"
+        );
+    }
+    assert!(
+        differing <= 2,
+        "statuses differ on {differing} of {}",
+        problems.len()
+    );
 }

@@ -126,3 +126,39 @@ fn dense_solve_does_not_allocate() {
     // Not vacuous: optimal, relaxed and unbounded paths all ran, failures none.
     assert_eq!(seen, [true, true, true, false], "paths seen: {seen:?}");
 }
+
+/// Above the faer crossover `DenseHqp::new` keeps today's kernels: every path allocation-free
+/// at n = 2 × FAER_MIN_VARIABLES too, from the first solve (faer's kernels allocate: see
+/// `src/hqp/kernels.rs`).
+#[test]
+fn large_dense_solve_does_not_allocate() {
+    use preimpact::hqp::FAER_MIN_VARIABLES;
+    let n = 2 * FAER_MIN_VARIABLES;
+    let mut rng = Rng(4242);
+    let mut problems: Vec<HqpProblem> = (0..12)
+        .map(|k| large_problem(&mut rng, n, 3, k % 2 == 1, (k % 3) as u8))
+        .collect();
+    // Inconsistent equalities: the relaxation path.
+    let r = problems[5].constraints.e.row(0).into_owned();
+    problems[5].constraints.e.set_row(1, &r);
+    problems[5].constraints.f[1] = problems[5].constraints.f[0] + 2.0;
+    let settings = HqpSettings {
+        max_iterations: 1_000,
+        ..HqpSettings::default()
+    };
+    let mut d = DenseHqp::new(&problems[0], settings).expect("structure");
+    let mut relaxed = false;
+    for (k, p) in problems.iter().enumerate() {
+        let n_alloc = allocations(|| {
+            let s = d.solve(p).expect("valid");
+            black_box(&s.chi);
+        });
+        assert_eq!(
+            n_alloc, 0,
+            "problem {k}: {n_alloc} heap allocations in solve"
+        );
+        relaxed |= d.relaxed();
+        assert!(d.solution().chi.iter().all(|x| x.is_finite()));
+    }
+    assert!(relaxed, "the relaxation path did not run");
+}

@@ -4,13 +4,22 @@ use std::time::Instant;
 
 /// Runs `op(k)` for a warm-up, then `samples` batches of `batch` calls; prints and returns the
 /// per-call p50 and p99 in microseconds.
-pub fn percentiles(
+pub fn percentiles(name: &str, batch: usize, samples: usize, op: impl FnMut(usize)) -> (f64, f64) {
+    let warm_up = (samples * batch / 10).clamp(100, 5000);
+    percentiles_after(name, warm_up, batch, samples, op)
+}
+
+/// [`percentiles`] after `warm_up` calls instead of its default (at least 100), for operations
+/// that take milliseconds.
+#[allow(dead_code)] // reason: only the hqp bench times operations that slow
+pub fn percentiles_after(
     name: &str,
+    warm_up: usize,
     batch: usize,
     samples: usize,
     mut op: impl FnMut(usize),
 ) -> (f64, f64) {
-    for k in 0..(samples * batch / 10).clamp(100, 5000) {
+    for k in 0..warm_up {
         op(k);
     }
     let mut times = Vec::with_capacity(samples);

@@ -41,8 +41,9 @@
 //! start: valid for any feasible point and independent W, and usually W is then already the
 //! optimal active set). The first step from an empty W reuses the caller's QR of `Hᵀ`.
 
+use super::kernels::Kernels;
 use super::linalg::{
-    amax, apply_q, apply_qt, axpy, col, dot, matmul, matvec, matvec_t, norm, qr, solve_upper,
+    amax, apply_q, apply_qt, axpy, col, dot, matvec, matvec_t, norm, qr, solve_upper,
     solve_upper_t, ColMajor, ColMajorMut,
 };
 
@@ -166,6 +167,8 @@ pub(crate) struct ActiveSet {
     tm: Vec<f64>,
     t1: Vec<f64>,
     t2: Vec<f64>,
+    /// The products `H N` and the working set's QR: today's kernels or faer's (`kernels.rs`).
+    kernels: Kernels,
 }
 
 /// Result of the face subproblem.
@@ -179,7 +182,7 @@ enum Step {
 
 impl ActiveSet {
     /// Buffers for QPs of up to `nv_max` variables, `mh_max` objective rows, `nr_max` rows.
-    pub(crate) fn new(nv_max: usize, mh_max: usize, nr_max: usize) -> Self {
+    pub(crate) fn new(nv_max: usize, mh_max: usize, nr_max: usize, kernels: Kernels) -> Self {
         let nv = nv_max.max(1);
         let mh = mh_max.max(1);
         Self {
@@ -218,6 +221,7 @@ impl ActiveSet {
             tm: vec![0.0; mh],
             t1: vec![0.0; nv],
             t2: vec![0.0; nv],
+            kernels,
         }
     }
 
@@ -480,20 +484,16 @@ impl ActiveSet {
                 self.gw[j + k * ld] = qp.rows[i + j * qp.ldr];
             }
         }
-        qr(
-            ColMajorMut::new(&mut self.gw, ld, nv, w),
+        self.kernels.working_set_basis(
+            &mut self.gw,
+            ld,
+            nv,
+            w,
             &mut self.tau_g,
             &mut self.perm_g,
             &mut self.norms,
-            0.0,
-            false,
+            &mut self.nmat,
         );
-        for (k, j) in (w..nv).enumerate() {
-            let c = &mut self.nmat[k * ld..k * ld + nv];
-            c.fill(0.0);
-            c[j] = 1.0;
-            apply_q(&self.gw, ld, nv, &self.tau_g, w, c);
-        }
     }
 
     /// Puts the face step in `self.p`: the minimum-norm minimiser of the face problem, or a
@@ -515,7 +515,7 @@ impl ActiveSet {
                 self.t1[k] = qp.c[j];
             }
         } else {
-            matmul(
+            self.kernels.matmul(
                 ColMajor::new(qp.h, qp.ldh, mh, nv),
                 ColMajor::new(&self.nmat, ldv, nv, q),
                 ColMajorMut::new(&mut self.bmat, ldb, mh, q),

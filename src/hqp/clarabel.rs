@@ -120,9 +120,26 @@ fn csc(m: usize, n: usize, cols: &[Vec<usize>]) -> CscMatrix<f64> {
     CscMatrix::new(m, n, colptr, rowval, vec![0.0; nnz])
 }
 
-fn clarabel_settings() -> Result<DefaultSettings<f64>, Error> {
+/// The sparse LDLᵀ factorisation Clarabel solves its KKT systems with.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum KktSolver {
+    /// QDLDL, Clarabel's default (unchanged behaviour).
+    #[default]
+    Qdldl,
+    /// faer's supernodal sparse LDLᵀ (Clarabel's `faer-sparse` feature,
+    /// `direct_solve_method = "faer"`), single-threaded; faster on the larger levels.
+    Faer,
+}
+
+fn clarabel_settings(kkt: KktSolver) -> Result<DefaultSettings<f64>, Error> {
+    let method = match kkt {
+        KktSolver::Qdldl => "qdldl",
+        KktSolver::Faer => "faer",
+    };
     DefaultSettingsBuilder::default()
         .verbose(false)
+        .direct_solve_method(method.to_string())
+        .max_threads(1)
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
         .equilibrate_enable(false)
@@ -151,6 +168,16 @@ impl ClarabelHqp {
     /// Builds and warms up one Clarabel solver per level (and one for the least-violation
     /// problem when there are general or equality rows) for the structure of `problem`.
     pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
+        Self::with_kkt_solver(problem, settings, KktSolver::Qdldl)
+    }
+
+    /// [`ClarabelHqp::new`] with the KKT factorisation chosen (the reference is the same QP per
+    /// level either way; the choice changes its speed and round-off only).
+    pub fn with_kkt_solver(
+        problem: &HqpProblem,
+        settings: HqpSettings,
+        kkt: KktSolver,
+    ) -> Result<Self, Error> {
         settings.validate()?;
         problem.validate_sizes()?;
         let structure = problem.structure();
@@ -161,7 +188,7 @@ impl ClarabelHqp {
             ..
         } = structure;
         let level_rows = &structure.level_rows;
-        let cs = clarabel_settings()?;
+        let cs = clarabel_settings(kkt)?;
         let m_ineq = 2 * n + 2 * mc;
         let p_cols: Vec<Vec<usize>> = (0..n).map(|j| (0..=j).collect()).collect();
         let mut levels = Vec::with_capacity(level_rows.len());

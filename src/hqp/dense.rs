@@ -2,9 +2,9 @@
 //! preallocated for one problem structure and allocation-free per solve.
 
 use super::active_set::{frobenius, ActiveSet, HtFactor, QpOutcome, QpView, Tolerances};
+use super::kernels::{DenseKernels, Kernels};
 use super::linalg::{
-    apply_q, apply_qt, dot, matmul, matvec, matvec_t, norm, qr, solve_upper_t, ColMajor,
-    ColMajorMut,
+    apply_q, apply_qt, dot, matvec, matvec_t, norm, qr, solve_upper_t, ColMajor, ColMajorMut,
 };
 use super::nullspace::NullSpace;
 use super::problem::{Constraints, HqpProblem, HqpStructure};
@@ -73,12 +73,26 @@ pub struct DenseHqp {
     tmp_n: Vec<f64>,
     tmp_m: Vec<f64>,
     active: ActiveSet,
+    /// The factorisations and products of the cascade: today's kernels or faer's, by size.
+    kernels: Kernels,
 }
 
 impl DenseHqp {
     /// Preallocates every buffer for the structure of `problem` (its sizes; its values are not
-    /// read).
+    /// read). Today's kernels at every size ([`DenseKernels::Native`]): the solve allocates
+    /// nothing.
     pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
+        Self::with_kernels(problem, settings, DenseKernels::Native)
+    }
+
+    /// [`DenseHqp::new`] with the dense kernels chosen by the caller: faer's are faster on the
+    /// larger problems but allocate per solve (module `kernels`); the results agree with
+    /// today's to round-off.
+    pub fn with_kernels(
+        problem: &HqpProblem,
+        settings: HqpSettings,
+        kernels: DenseKernels,
+    ) -> Result<Self, Error> {
         settings.validate()?;
         problem.validate_sizes()?;
         let structure = problem.structure();
@@ -129,7 +143,8 @@ impl DenseHqp {
             norms: vec![0.0; 2 * mh_max.max(me)],
             tmp_n: vec![0.0; n.max(mh_max)],
             tmp_m: vec![0.0; mh_max.max(me).max(mc).max(n)],
-            active: ActiveSet::new(nv_max, mh_max, nr_max),
+            active: ActiveSet::new(nv_max, mh_max, nr_max, Kernels::new(kernels, n, nv_max)),
+            kernels: Kernels::new(kernels, n, n),
         })
     }
 
@@ -300,7 +315,8 @@ impl DenseHqp {
             }
             solve_upper_t(&self.ht, n, rank, y);
             apply_q(&self.ht, n, n, &self.tau_h, rank, y);
-            self.ns.eliminate_qr(&self.ht, n, &self.tau_h, rank);
+            self.kernels
+                .eliminate_qr(&mut self.ns, &self.ht, n, &self.tau_h, rank);
         }
         let c = &problem.constraints;
         clamp_box(&mut self.chi0, c.lower.as_slice(), c.upper.as_slice());
@@ -440,7 +456,7 @@ impl DenseHqp {
                 break 'solve LevelStatus::Optimal;
             }
             // H = A Z, g = b − A χ₀, c = Zᵀ ℓ.
-            matmul(
+            self.kernels.matmul(
                 ColMajor::new(level.a.as_slice(), m, m, n),
                 ColMajor::new(&self.ns.z, n, n, r),
                 ColMajorMut::new(&mut self.hbuf, ldh, m, r),
@@ -487,7 +503,7 @@ impl DenseHqp {
                 self.hi[i] = c.upper[i] - self.chi0[i];
             }
             if mc > 0 {
-                matmul(
+                self.kernels.matmul(
                     ColMajor::new(&self.cbar, mc, mc, n),
                     ColMajor::new(&self.ns.z, n, n, r),
                     ColMajorMut::new(&mut self.rows[n..], ldr, mc, r),
@@ -554,7 +570,8 @@ impl DenseHqp {
                     *p *= s;
                 }
             }
-            self.ns.eliminate_qr(&self.ht, n, &self.tau_h, rank);
+            self.kernels
+                .eliminate_qr(&mut self.ns, &self.ht, n, &self.tau_h, rank);
             if has_perp {
                 self.ns.eliminate_vector(&self.tmp_n[rank..r]);
             }

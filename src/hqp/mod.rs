@@ -53,14 +53,16 @@
 mod active_set;
 mod clarabel;
 mod dense;
+mod kernels;
 mod linalg;
 mod nullspace;
 mod problem;
 mod settings;
 mod solution;
 
-pub use clarabel::ClarabelHqp;
+pub use clarabel::{ClarabelHqp, KktSolver};
 pub use dense::DenseHqp;
+pub use kernels::{DenseKernels, FAER_MIN_VARIABLES};
 pub use problem::{Constraints, HqpProblem, HqpStructure, Level};
 pub use settings::HqpSettings;
 pub use solution::{HqpSolution, LevelStatus};

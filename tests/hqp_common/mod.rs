@@ -428,3 +428,53 @@ pub fn reliability_problem(rng: &mut Rng) -> (HqpProblem, bool) {
         (infeasible_problem(rng, kind), true)
     }
 }
+
+/// A feasible random strict 3-level problem of n variables beyond the Panda's size (issue 15):
+/// level rows n/2, n/3 and n/2 (level 1 rank deficient when `rank_deficient`), n/4 general
+/// rows, `equalities` equality rows, linear terms as in [`Shape::linear`]; box and rows through
+/// a point inside the box, the targets beyond it so that bounds are active.
+pub fn large_problem(
+    rng: &mut Rng,
+    n: usize,
+    equalities: usize,
+    rank_deficient: bool,
+    linear: u8,
+) -> HqpProblem {
+    let rows = [n.div_ceil(2), n.div_ceil(3), n.div_ceil(2)];
+    let mc = n.div_ceil(4);
+    let mut p = HqpProblem::new(n, &rows, mc, equalities).expect("valid structure");
+    for (k, level) in p.levels.iter_mut().enumerate() {
+        let m = level.a.nrows();
+        level.a = if k == 0 && rank_deficient {
+            low_rank(rng, m, n, m / 2)
+        } else {
+            rng.matrix(m, n)
+        };
+        level.b = &level.a * rng.vector(n, 1.5);
+        level.linear = match linear {
+            1 => level.a.transpose() * rng.vector(m, 0.5),
+            2 if rng.chance(0.5) => rng.vector(n, 0.3),
+            _ => DVector::zeros(n),
+        };
+    }
+    let c = &mut p.constraints;
+    for i in 0..n {
+        let w = rng.uniform(0.3, 1.5);
+        let center = rng.uniform(-0.3, 0.3);
+        c.lower[i] = center - w;
+        c.upper[i] = center + w;
+    }
+    let inside = DVector::from_fn(n, |i, _| {
+        let (l, u) = (c.lower[i], c.upper[i]);
+        l + (u - l) * rng.uniform(0.2, 0.8)
+    });
+    c.c = rng.matrix(mc, n);
+    let cx = &c.c * &inside;
+    for j in 0..mc {
+        c.c_lower[j] = cx[j] - rng.uniform(0.1, 2.0);
+        c.c_upper[j] = cx[j] + rng.uniform(0.1, 2.0);
+    }
+    c.e = rng.matrix(equalities, n);
+    c.f = &c.e * &inside;
+    p
+}

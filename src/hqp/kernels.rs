@@ -1,0 +1,403 @@
+//! The dense cascade's heavy kernels behind one interface: the matrix products (`A_k Z`, `C̄ Z`,
+//! the active-set method's `H N`), the basis update `Z ← Z Q₂`, and the working set's QR with
+//! the basis N of its null space.
+//!
+//! Two implementations, chosen once per [`super::DenseHqp`] from the number of variables:
+//! today's hand-written kernels of [`super::linalg`] (unblocked Householder, axpy products),
+//! which win at the Panda's size, and faer's (SIMD blocked matrix products, blocked Householder
+//! QR applied as block reflectors), which win on the larger levels of dual arms and humanoids.
+//! Every factorisation is left in the same LAPACK layout (`H = I − τ v vᵀ`, `v₀ = 1` implicit,
+//! R above the diagonal), so everything downstream (`apply_q`, the triangular solves, the
+//! multipliers) reads either. The crossover, [`FAER_MIN_VARIABLES`], comes from
+//! `cargo bench --bench hqp` (its scaling section).
+//!
+//! The rank-revealing (column-pivoted) QRs stay on today's kernel in both cases, so the rank
+//! decisions are the same code: faer 0.21's `col_pivoting::factor::qr_in_place` (`Par::Seq`)
+//! is unblocked and was slower at every shape the cascade factors (measured with
+//! `cargo test --release --lib kernel_timings -- --ignored --nocapture`: 15×30 48.9 vs 4.9 µs,
+//! 60×120 786 vs 218 µs, 120×60 293 vs 238 µs, 120×120 1169 vs 756 µs).
+//!
+//! faer always runs with `Par::Seq` (no threads) and its QR in workspace sized at construction,
+//! but **a solve on faer's kernels is not allocation-free**: faer 0.21's matrix product goes to
+//! `gemm` 0.18, which allocates its packing buffers on each call above nano-gemm's sizes (also
+//! inside the block-reflector application; `tests/hqp_no_alloc.rs` counted ~1100 allocations per
+//! n = 60 solve). So [`super::DenseHqp::new`] keeps today's kernels at every size (the
+//! controller's step allocates nothing), and faer is the caller's choice
+//! ([`DenseKernels::Auto`] or [`DenseKernels::Faer`] through [`super::DenseHqp::with_kernels`])
+//! for work outside the real-time loop, where it is faster on the larger problems.
+
+use super::linalg::{apply_q, qr, ColMajor, ColMajorMut};
+use super::nullspace::NullSpace;
+use faer::dyn_stack::MemStack;
+use faer::linalg::householder::{
+    apply_block_householder_sequence_on_the_left_in_place_scratch,
+    apply_block_householder_sequence_on_the_left_in_place_with_conj,
+};
+use faer::linalg::qr::no_pivoting::factor as nopiv;
+use faer::{Accum, Conj, MatMut, MatRef, Par};
+use std::mem::MaybeUninit;
+
+/// Smallest number of variables for which [`DenseKernels::Auto`] picks faer: the crossover
+/// measured by the scaling section of `cargo bench --bench hqp` (faer's kernels faster at this
+/// size and above).
+pub const FAER_MIN_VARIABLES: usize = 30;
+
+/// Smallest `m·k·q` of a product `(m × k)(k × q)` that faer takes: below it the set-up of its
+/// SIMD kernels costs more than the product (measured in the whole solve at n = 14).
+const FAER_MIN_PRODUCT: usize = 16 * 16 * 16;
+
+/// Smallest working set (`nv` variables, `w` rows) whose QR and basis faer takes: its blocked
+/// QR lost at 30 × 10 and 30 × 15 and won from 60 × 20 (`kernel_timings`).
+fn faer_working_set(nv: usize, w: usize) -> bool {
+    nv >= 40 && w >= 8
+}
+
+/// faer's recommended block size for an m × n QR, at most n (and at least 1).
+fn blocksize(m: usize, n: usize) -> usize {
+    nopiv::recommended_blocksize::<f64>(m, n).min(n).max(1)
+}
+
+/// Which dense kernels a [`super::DenseHqp`] uses for its factorisations and products.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DenseKernels {
+    /// Always the hand-written kernels: allocation-free, bit for bit the solver before faer, the
+    /// choice of [`super::DenseHqp::new`].
+    #[default]
+    Native,
+    /// faer from [`FAER_MIN_VARIABLES`] variables up, the hand-written kernels below (allocates
+    /// per solve above the crossover; see the module docs).
+    Auto,
+    /// faer at every size (to measure the crossover, and to test faer on small problems); still
+    /// today's kernels for the products and working sets too small for faer to win.
+    Faer,
+}
+
+impl DenseKernels {
+    /// Whether a problem of `n` variables runs on faer.
+    pub(crate) fn uses_faer(self, n: usize) -> bool {
+        match self {
+            Self::Auto => n >= FAER_MIN_VARIABLES,
+            Self::Native => false,
+            Self::Faer => true,
+        }
+    }
+}
+
+/// The chosen kernels with their preallocated workspace.
+#[derive(Clone, Debug)]
+pub(crate) enum Kernels {
+    Native,
+    Faer(Box<FaerWork>),
+}
+
+/// faer's scratch, sized at construction for matrices of up to `size × size`.
+#[derive(Clone, Debug)]
+pub(crate) struct FaerWork {
+    size: usize,
+    /// `MemStack` storage for the blocked QR and the block reflectors.
+    stack: Vec<MaybeUninit<u8>>,
+    /// faer's block Householder factors (`blocksize × size`; its diagonal holds `t = 1/τ`).
+    coeff: Vec<f64>,
+    /// `Q₂ = Q[:, rank..r]` explicitly (r × (r − rank), leading dimension n).
+    q2: Vec<f64>,
+    /// `Z Q₂` before it replaces Z.
+    zq: Vec<f64>,
+    unit: Vec<f64>,
+}
+
+impl Kernels {
+    /// Kernels for a problem of `n` variables whose matrices are at most `size × size`.
+    /// Allocates.
+    pub(crate) fn new(choice: DenseKernels, n: usize, size: usize) -> Self {
+        if !choice.uses_faer(n) {
+            return Self::Native;
+        }
+        let size = size.max(1);
+        let bs = blocksize(size, size);
+        let qr = nopiv::qr_in_place_scratch::<f64>(size, size, bs, Par::Seq, Default::default());
+        let apply =
+            apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(size, bs, size);
+        let bytes = qr.size_bytes().max(apply.size_bytes());
+        let mut k = Self::Faer(Box::new(FaerWork {
+            size,
+            // Room for the request plus its alignment.
+            stack: vec![MaybeUninit::new(0); bytes + 256],
+            coeff: vec![0.0; bs * size],
+            q2: vec![0.0; size * size],
+            zq: vec![0.0; size * size],
+            unit: vec![0.0; size],
+        }));
+        k.warm_up(size);
+        k
+    }
+
+    /// One product at the largest size, so that faer's first-use set-up (cache sizes, the
+    /// thread-local packing buffers of its matrix product) happens here, not in a solve.
+    fn warm_up(&mut self, n: usize) {
+        if let Self::Faer(w) = self {
+            let a = vec![1.0; n * n];
+            let mut out = std::mem::take(&mut w.zq);
+            self.matmul(
+                ColMajor::new(&a, n, n, n),
+                ColMajor::new(&a, n, n, n),
+                ColMajorMut::new(&mut out, n, n, n),
+            );
+            if let Self::Faer(w) = self {
+                w.zq = out;
+            }
+        }
+    }
+
+    /// `out (m × q) = a (m × k) · b (k × q)`, as [`super::linalg::matmul`]. Allocation-free.
+    pub(crate) fn matmul(&self, a: ColMajor, b: ColMajor, out: ColMajorMut) {
+        match self {
+            Self::Faer(_) if a.rows * a.cols * b.cols >= FAER_MIN_PRODUCT => {
+                let (m, q) = (a.rows, b.cols);
+                let dst = MatMut::from_column_major_slice_with_stride_mut(out.data, m, q, out.ld);
+                let lhs = MatRef::from_column_major_slice_with_stride(a.data, m, a.cols, a.ld);
+                let rhs = MatRef::from_column_major_slice_with_stride(b.data, b.rows, q, b.ld);
+                faer::linalg::matmul::matmul(dst, Accum::Replace, lhs, rhs, 1.0, Par::Seq);
+            }
+            _ => super::linalg::matmul(a, b, out),
+        }
+    }
+
+    /// Householder QR of `G_Wᵀ` (`gw`, nv × w, leading dimension `ld`) in place, as
+    /// `linalg::qr` without pivoting (reflectors and τ in its layout, for the multipliers), and
+    /// `N = Q[:, w..nv]` into `nmat` (nv × (nv − w), leading dimension `ld`): the basis of the
+    /// working set's null space. Allocation-free.
+    #[allow(clippy::too_many_arguments)] // reason: LAPACK-style buffers, as `linalg::qr`
+    pub(crate) fn working_set_basis(
+        &mut self,
+        gw: &mut [f64],
+        ld: usize,
+        nv: usize,
+        w: usize,
+        tau: &mut [f64],
+        perm: &mut [usize],
+        norms: &mut [f64],
+        nmat: &mut [f64],
+    ) {
+        let work = match self {
+            Self::Faer(work) if nv > w && faer_working_set(nv, w) => work,
+            _ => {
+                qr(
+                    ColMajorMut::new(gw, ld, nv, w),
+                    tau,
+                    perm,
+                    norms,
+                    0.0,
+                    false,
+                );
+                for (k, j) in (w..nv).enumerate() {
+                    let c = &mut nmat[k * ld..k * ld + nv];
+                    c.fill(0.0);
+                    c[j] = 1.0;
+                    apply_q(gw, ld, nv, tau, w, c);
+                }
+                return;
+            }
+        };
+        debug_assert!(nv <= work.size);
+        let bs = blocksize(nv, w);
+        let mut a = MatMut::from_column_major_slice_with_stride_mut(gw, nv, w, ld);
+        let mut h = MatMut::from_column_major_slice_with_stride_mut(&mut work.coeff, bs, w, bs);
+        nopiv::qr_in_place(
+            a.as_mut(),
+            h.as_mut(),
+            Par::Seq,
+            MemStack::new(&mut work.stack),
+            Default::default(),
+        );
+        // Block j0.. holds its reflectors' t on its diagonal: LAPACK's τ = 1/t (t = ∞: H = I).
+        for (j, t) in tau[..w].iter_mut().enumerate() {
+            *t = 1.0 / h[(j % bs, j)];
+        }
+        let q = nv - w;
+        let mut n = MatMut::from_column_major_slice_with_stride_mut(nmat, nv, q, ld);
+        n.fill(0.0);
+        for k in 0..q {
+            n[(w + k, k)] = 1.0;
+        }
+        apply_block_householder_sequence_on_the_left_in_place_with_conj(
+            a.as_ref(),
+            h.as_ref(),
+            Conj::No,
+            n,
+            Par::Seq,
+            MemStack::new(&mut work.stack),
+        );
+    }
+
+    /// `Z ← Z Q[:, rank..r]`, as [`NullSpace::eliminate_qr`]: faer forms `Q₂` once and takes one
+    /// matrix product instead of a matrix–vector product per kept column. Allocation-free.
+    pub(crate) fn eliminate_qr(
+        &mut self,
+        ns: &mut NullSpace,
+        qr: &[f64],
+        ldq: usize,
+        tau: &[f64],
+        rank: usize,
+    ) {
+        let (n, r) = (ns.n, ns.r);
+        let w = match self {
+            Self::Faer(w) if n * r * (r - rank) >= FAER_MIN_PRODUCT => w,
+            _ => return ns.eliminate_qr(qr, ldq, tau, rank),
+        };
+        if rank == 0 {
+            return;
+        }
+        let keep = r - rank;
+        for k in 0..keep {
+            let u = &mut w.unit[..r];
+            u.fill(0.0);
+            u[rank + k] = 1.0;
+            apply_q(qr, ldq, r, tau, rank, u);
+            w.q2[k * n..k * n + r].copy_from_slice(u);
+        }
+        if keep > 0 {
+            let dst = MatMut::from_column_major_slice_with_stride_mut(&mut w.zq, n, keep, n);
+            let z = MatRef::from_column_major_slice_with_stride(&ns.z, n, r, n);
+            let q2 = MatRef::from_column_major_slice_with_stride(&w.q2, r, keep, n);
+            faer::linalg::matmul::matmul(dst, Accum::Replace, z, q2, 1.0, Par::Seq);
+            ns.z[..keep * n].copy_from_slice(&w.zq[..keep * n]);
+        }
+        ns.r = keep;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Instant;
+
+    fn lcg(state: &mut u64) -> f64 {
+        *state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// faer's column-pivoted QR, for the timing comparison only.
+    fn faer_pivoted_qr(a: &mut [f64], m: usize, q: usize, perm: &mut [usize]) {
+        use faer::linalg::qr::col_pivoting::factor as colpiv;
+        let size = m.min(q);
+        let req = colpiv::qr_in_place_scratch::<usize, f64>(m, q, 1, Par::Seq, Default::default());
+        thread_local! {
+            static BUF: std::cell::RefCell<Vec<MaybeUninit<u8>>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
+        BUF.with(|b| {
+            let mut b = b.borrow_mut();
+            b.resize(req.size_bytes() + 256, MaybeUninit::new(0));
+            let mut coeff = [0.0; 256];
+            let mut inv = [0usize; 256];
+            colpiv::qr_in_place(
+                MatMut::from_column_major_slice_with_stride_mut(a, m, q, m),
+                MatMut::from_column_major_slice_with_stride_mut(&mut coeff[..size], 1, size, 1),
+                &mut perm[..q],
+                &mut inv[..q],
+                Par::Seq,
+                MemStack::new(&mut b),
+                Default::default(),
+            );
+        });
+    }
+
+    /// Timings of each kernel at the cascade's shapes (release: `cargo test --release --lib
+    /// kernel_timings -- --ignored --nocapture`).
+    #[test]
+    #[ignore = "timing, not a check"]
+    fn kernel_timings() {
+        let mut s = 3;
+        for (m, q) in [
+            (6, 7),
+            (15, 30),
+            (30, 60),
+            (60, 120),
+            (120, 60),
+            (60, 36),
+            (30, 15),
+            (14, 7),
+            (30, 10),
+            (60, 20),
+            (60, 40),
+            (120, 40),
+            (120, 80),
+            (120, 120),
+        ] {
+            let a0: Vec<f64> = (0..m * q).map(|_| lcg(&mut s)).collect();
+            let mut a = a0.clone();
+            let mut tau = vec![0.0; m.max(q)];
+            let mut perm = vec![0; q];
+            let mut norms = vec![0.0; 2 * q];
+            let mut t = [0.0; 2];
+            for (i, choice) in [DenseKernels::Native, DenseKernels::Faer]
+                .into_iter()
+                .enumerate()
+            {
+                let reps = (2_000_000 / (m * q * q.min(m))).max(20);
+                let t0 = Instant::now();
+                for _ in 0..reps {
+                    a.copy_from_slice(&a0);
+                    if choice == DenseKernels::Native {
+                        let a = ColMajorMut::new(&mut a, m, m, q);
+                        std::hint::black_box(qr(a, &mut tau, &mut perm, &mut norms, 1e-10, true));
+                    } else {
+                        faer_pivoted_qr(&mut a, m, q, &mut perm);
+                    }
+                    std::hint::black_box(&a);
+                }
+                t[i] = t0.elapsed().as_secs_f64() * 1e6 / reps as f64;
+            }
+            let b0: Vec<f64> = (0..q * q).map(|_| lcg(&mut s)).collect();
+            let mut out = vec![0.0; m * q];
+            let mut tm = [0.0; 2];
+            for (i, choice) in [DenseKernels::Native, DenseKernels::Faer]
+                .into_iter()
+                .enumerate()
+            {
+                let k = Kernels::new(choice, m.max(q), q);
+                let reps = (2_000_000 / (m * q * q)).max(20);
+                let t0 = Instant::now();
+                for _ in 0..reps {
+                    k.matmul(
+                        ColMajor::new(&a0, m, m, q),
+                        ColMajor::new(&b0, q, q, q),
+                        ColMajorMut::new(&mut out, m, m, q),
+                    );
+                    std::hint::black_box(&out);
+                }
+                tm[i] = t0.elapsed().as_secs_f64() * 1e6 / reps as f64;
+            }
+            if q < m {
+                // The working set's QR and null-space basis, G_Wᵀ m × q.
+                let mut nmat = vec![0.0; m * m];
+                let mut tw = [0.0; 2];
+                for (i, choice) in [DenseKernels::Native, DenseKernels::Faer]
+                    .into_iter()
+                    .enumerate()
+                {
+                    let mut k = Kernels::new(choice, m, m);
+                    let reps = (2_000_000 / (m * m * q)).max(20);
+                    let t0 = Instant::now();
+                    for _ in 0..reps {
+                        a.copy_from_slice(&a0);
+                        k.working_set_basis(
+                            &mut a, m, m, q, &mut tau, &mut perm, &mut norms, &mut nmat,
+                        );
+                        std::hint::black_box(&nmat);
+                    }
+                    tw[i] = t0.elapsed().as_secs_f64() * 1e6 / reps as f64;
+                }
+                println!(
+                    "{m:>4}×{q:<4} working-set QR + N native {:>8.2} µs faer {:>8.2} µs",
+                    tw[0], tw[1]
+                );
+            }
+            println!(
+                "{m:>4}×{q:<4} pivoted QR native {:>8.2} µs faer {:>8.2} µs | ({m}×{q})·({q}×{q}) native {:>8.2} µs faer {:>8.2} µs",
+                t[0], t[1], tm[0], tm[1]
+            );
+        }
+    }
+}

@@ -2,7 +2,8 @@
 //! the active-set method's `H N`), the basis update `Z ← Z Q₂`, and the working set's QR with
 //! the basis N of its null space.
 //!
-//! Two implementations, chosen once per [`super::DenseHqp`] from the number of variables:
+//! Two implementations, chosen once per [`super::DenseHqp`] ([`DenseKernels`]; `Auto` by the
+//! number of variables against [`FAER_MIN_VARIABLES`]):
 //! today's hand-written kernels of [`super::linalg`] (unblocked Householder, axpy products),
 //! which win at the Panda's size, and faer's (SIMD blocked matrix products, blocked Householder
 //! QR applied as block reflectors), which win on the larger levels of dual arms and humanoids.
@@ -20,8 +21,8 @@
 //! faer always runs with `Par::Seq` (no threads) and its QR in workspace sized at construction,
 //! but **a solve on faer's kernels is not allocation-free**: faer 0.21's matrix product goes to
 //! `gemm` 0.18, which allocates its packing buffers on each call above nano-gemm's sizes (also
-//! inside the block-reflector application; `tests/hqp_no_alloc.rs` counted ~1100 allocations per
-//! n = 60 solve). So [`super::DenseHqp::new`] keeps today's kernels at every size (the
+//! inside the block-reflector application; the allocation counter of `tests/hqp_no_alloc.rs`
+//! saw 1122 allocations in one n = 60 solve, 1353 with only the QR and basis on faer). So [`super::DenseHqp::new`] keeps today's kernels at every size (the
 //! controller's step allocates nothing), and faer is the caller's choice
 //! ([`DenseKernels::Auto`] or [`DenseKernels::Faer`] through [`super::DenseHqp::with_kernels`])
 //! for work outside the real-time loop, where it is faster on the larger problems.

@@ -53,6 +53,7 @@
 mod active_set;
 mod clarabel;
 mod dense;
+mod kernels;
 mod linalg;
 mod nullspace;
 mod problem;
@@ -60,8 +61,9 @@ mod settings;
 mod solution;
 mod working_set;
 
-pub use clarabel::ClarabelHqp;
+pub use clarabel::{ClarabelHqp, KktSolver};
 pub use dense::DenseHqp;
+pub use kernels::{DenseKernels, FAER_MIN_VARIABLES};
 pub use problem::{Constraints, HqpProblem, HqpStructure, Level};
 pub use settings::HqpSettings;
 pub use solution::{HqpSolution, LevelStatus};

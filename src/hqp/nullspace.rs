@@ -2,8 +2,9 @@
 //! the null space of every equality so far. Eliminating rows `M` (given in z-coordinates) replaces
 //! Z by `Z Q₂`, Q₂ an orthonormal basis of `null(M)`; all allocation-free.
 
+use super::kernels::Kernels;
 use super::linalg::{
-    apply_q, apply_reflector, make_reflector, matmul, matvec, matvec_t, ColMajor, ColMajorMut,
+    apply_q, apply_reflector, make_reflector, matvec, matvec_t, ColMajor, ColMajorMut,
 };
 
 /// The orthonormal basis Z of the current null space, n × r (column-major, leading dimension n),
@@ -96,15 +97,15 @@ impl NullSpace {
         self.identity = false;
     }
 
-    /// `out = A Z` (A m × n, out m × r), a copy while Z is the identity.
-    pub(crate) fn right_multiply(&self, a: ColMajor, out: ColMajorMut) {
+    /// `out = A Z` (A m × n, out m × r) by `kernels`, a copy while Z is the identity.
+    pub(crate) fn right_multiply(&self, kernels: &Kernels, a: ColMajor, out: ColMajorMut) {
         if self.identity {
             for j in 0..self.n {
                 let src = &a.data[j * a.ld..j * a.ld + a.rows];
                 out.data[j * out.ld..j * out.ld + a.rows].copy_from_slice(src);
             }
         } else {
-            matmul(a, ColMajor::new(&self.z, self.n, self.n, self.r), out);
+            kernels.matmul(a, ColMajor::new(&self.z, self.n, self.n, self.r), out);
         }
     }
 

@@ -40,6 +40,10 @@
 //! unconstrained minimum-norm step clamped into the box, with the clamped bounds as W (a crash
 //! start: valid for any feasible point and independent W, and usually W is then already the
 //! optimal active set). The first step from an empty W reuses the caller's QR of `Hᵀ`.
+//!
+//! A warm start, when the caller has one: the working set a previous, similar problem ended with
+//! (the last control period's). Its face minimiser, if it satisfies every other row, is a valid
+//! start and usually the optimum; otherwise the cold start runs ([`ActiveSet::warm_start`]).
 
 use super::kernels::Kernels;
 use super::linalg::{

@@ -199,10 +199,10 @@ def loop_under_attack(certs: Path, tmp_path: Path, acl: bool) -> tuple[launch.Lo
     )
     run = write_run_file(tmp_path, [{"id": ROBOT, "parameters": PAYLOAD}], steps)
     record = tmp_path / "record"
-    # One retry, only for a loop in which not a single command reached the simulator: once, the
-    # routed mutual-TLS session's first command route was not up when the liveliness handshake completed (seen once in three CI runs; noticed
-    # in the session note, not fixed); the loop then fails safe (the node holds, goes to ERROR after max_misses).
-    # Every assertion below is on the loop that ran.
+    # One retry, only for a loop in which not a single command reached the simulator. Seen once in three CI
+    # runs: the routed mutual-TLS session's first command route was not up when the liveliness handshake
+    # completed (noticed in the session note, not fixed); the loop then fails safe (the node holds, goes to ERROR
+    # after max_misses). Every assertion below is on the loop that ran.
     for attempt in range(2):
         router = deploy.start_router(dep, tmp_path / f"router{attempt}.log", max_wall_s=300.0)
         try:

@@ -20,6 +20,9 @@
 //!   has 7 variables and a 6-D task, so level 2 is usually a 1-variable bounded problem. It is
 //!   equivalent to eq. 1 (same feasible set at every level) but never hands a solver the
 //!   linearly dependent equality rows that eq. 1 produces once bounds are active.
+//!   [`DenseHqp::solve_from`] warm-starts each level from the working sets of a previous solve
+//!   ([`WorkingSets`], the controller's last period), the cold [`DenseHqp::solve`] its fallback and
+//!   oracle.
 //! - [`ClarabelHqp`], the reference: eq. 1 literally, one Clarabel interior-point QP per level.
 //!
 //! ```

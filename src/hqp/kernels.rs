@@ -270,15 +270,9 @@ impl Kernels {
 
 #[cfg(test)]
 mod tests {
+    use super::super::linalg::tests::lcg;
     use super::*;
     use std::time::Instant;
-
-    fn lcg(state: &mut u64) -> f64 {
-        *state = state
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((*state >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
-    }
 
     /// faer's column-pivoted QR, for the timing comparison only.
     fn faer_pivoted_qr(a: &mut [f64], m: usize, q: usize, perm: &mut [usize]) {

@@ -293,10 +293,11 @@ pub(crate) fn solve_upper_t(a: &[f64], lda: usize, r: usize, y: &mut [f64]) {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn lcg(state: &mut u64) -> f64 {
+    /// Deterministic test data in [−1, 1) (also used by `kernels.rs`'s tests).
+    pub(crate) fn lcg(state: &mut u64) -> f64 {
         *state = state
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);

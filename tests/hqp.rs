@@ -9,8 +9,8 @@ mod hqp_common;
 use hqp_common::*;
 use nalgebra::{DMatrix, DVector};
 use preimpact::hqp::{
-    ClarabelHqp, DenseHqp, DenseKernels, HqpProblem, HqpSettings, HqpSolution, KktSolver,
-    LevelStatus, FAER_MIN_VARIABLES,
+    faer_is_allocation_free, ClarabelHqp, DenseHqp, DenseKernels, HqpProblem, HqpSettings,
+    HqpSolution, KktSolver, LevelStatus, FAER_MIN_VARIABLES,
 };
 use preimpact::Error;
 use proptest::prelude::*;
@@ -946,8 +946,9 @@ fn faer_kernels_match_native_kernels() {
     println!("faer vs native kernels: max |Δχ|/(1 + |χ|∞) {worst:.1e}");
 }
 
-/// `DenseKernels::Auto` picks faer from FAER_MIN_VARIABLES variables up and today's kernels
-/// below, bit for bit the forced choice in each case; `DenseHqp::new` is today's kernels.
+/// `DenseKernels::Auto` picks faer from FAER_MIN_VARIABLES variables up (where faer's products
+/// are allocation-free) and today's kernels below, bit for bit the forced choice in each case;
+/// `DenseHqp::new` is `Auto`.
 #[test]
 fn auto_kernels_switch_at_the_crossover() {
     let mut rng = Rng(16);
@@ -964,7 +965,7 @@ fn auto_kernels_switch_at_the_crossover() {
                 .expect("valid")
                 .clone()
         };
-        let forced = if n >= FAER_MIN_VARIABLES {
+        let forced = if n >= FAER_MIN_VARIABLES && faer_is_allocation_free() {
             DenseKernels::Faer
         } else {
             DenseKernels::Native
@@ -975,7 +976,7 @@ fn auto_kernels_switch_at_the_crossover() {
             .solve(&p)
             .expect("valid")
             .clone();
-        assert_eq!(new, solve(DenseKernels::Native), "n = {n}");
+        assert_eq!(new, solve(DenseKernels::Auto), "n = {n}");
     }
 }
 

@@ -127,38 +127,42 @@ fn dense_solve_does_not_allocate() {
     assert_eq!(seen, [true, true, true, false], "paths seen: {seen:?}");
 }
 
-/// Above the faer crossover `DenseHqp::new` keeps today's kernels: every path allocation-free
-/// at n = 2 × FAER_MIN_VARIABLES too, from the first solve (faer's kernels allocate: see
-/// `src/hqp/kernels.rs`).
+/// Above the faer crossover `DenseHqp::new` runs on faer's kernels (where they are
+/// allocation-free: `faer_is_allocation_free`, true on the x86-64 machines this runs on), and
+/// every path stays allocation-free, from the first solve, at n = 2 × FAER_MIN_VARIABLES and
+/// at n = 120 (see `src/hqp/kernels.rs`).
 #[test]
 fn large_dense_solve_does_not_allocate() {
-    use preimpact::hqp::FAER_MIN_VARIABLES;
-    let n = 2 * FAER_MIN_VARIABLES;
-    let mut rng = Rng(4242);
-    let mut problems: Vec<HqpProblem> = (0..12)
-        .map(|k| large_problem(&mut rng, n, 3, k % 2 == 1, (k % 3) as u8))
-        .collect();
-    // Inconsistent equalities: the relaxation path.
-    let r = problems[5].constraints.e.row(0).into_owned();
-    problems[5].constraints.e.set_row(1, &r);
-    problems[5].constraints.f[1] = problems[5].constraints.f[0] + 2.0;
-    let settings = HqpSettings {
-        max_iterations: 1_000,
-        ..HqpSettings::default()
-    };
-    let mut d = DenseHqp::new(&problems[0], settings).expect("structure");
-    let mut relaxed = false;
-    for (k, p) in problems.iter().enumerate() {
-        let n_alloc = allocations(|| {
-            let s = d.solve(p).expect("valid");
-            black_box(&s.chi);
-        });
-        assert_eq!(
-            n_alloc, 0,
-            "problem {k}: {n_alloc} heap allocations in solve"
-        );
-        relaxed |= d.relaxed();
-        assert!(d.solution().chi.iter().all(|x| x.is_finite()));
+    use preimpact::hqp::{faer_is_allocation_free, FAER_MIN_VARIABLES};
+    println!("faer allocation-free here: {}", faer_is_allocation_free());
+    for (seed, n) in [(4242, 2 * FAER_MIN_VARIABLES), (4243, 120)] {
+        let mut rng = Rng(seed);
+        let mut problems: Vec<HqpProblem> = (0..12)
+            .map(|k| large_problem(&mut rng, n, 3, k % 2 == 1, (k % 3) as u8))
+            .collect();
+        // Inconsistent equalities: the relaxation path.
+        let r = problems[5].constraints.e.row(0).into_owned();
+        problems[5].constraints.e.set_row(1, &r);
+        problems[5].constraints.f[1] = problems[5].constraints.f[0] + 2.0;
+        let settings = HqpSettings {
+            max_iterations: 1_000,
+            ..HqpSettings::default()
+        };
+        let mut d = DenseHqp::new(&problems[0], settings).expect("structure");
+        assert_eq!(d.on_faer(), faer_is_allocation_free(), "n = {n}");
+        let mut relaxed = false;
+        for (k, p) in problems.iter().enumerate() {
+            let n_alloc = allocations(|| {
+                let s = d.solve(p).expect("valid");
+                black_box(&s.chi);
+            });
+            assert_eq!(
+                n_alloc, 0,
+                "n = {n}, problem {k}: {n_alloc} heap allocations in solve"
+            );
+            relaxed |= d.relaxed();
+            assert!(d.solution().chi.iter().all(|x| x.is_finite()));
+        }
+        assert!(relaxed, "n = {n}: the relaxation path did not run");
     }
-    assert!(relaxed, "the relaxation path did not run");
 }

@@ -642,13 +642,12 @@ impl ActiveSet {
             );
             matvec_t(&self.nmat, ldv, nv, q, qp.c, &mut self.t1);
         }
-        let rho = qr(
+        let rho = self.kernels.pivoted_qr(
             ColMajorMut::new(&mut self.bmat, ldb, mh, q),
             &mut self.tau_b,
             &mut self.perm_b,
             &mut self.norms,
             rank_tol,
-            true,
         );
         // c̃ in pivoted order → t2.
         for k in 0..q {

@@ -3,9 +3,7 @@
 
 use super::active_set::{frobenius, ActiveSet, HtFactor, QpOutcome, QpView, Tolerances};
 use super::kernels::{DenseKernels, Kernels};
-use super::linalg::{
-    apply_q, apply_qt, dot, matvec, norm, qr, solve_upper_t, ColMajor, ColMajorMut,
-};
+use super::linalg::{apply_q, apply_qt, dot, matvec, norm, solve_upper_t, ColMajor, ColMajorMut};
 use super::nullspace::NullSpace;
 use super::problem::{Constraints, HqpProblem, HqpStructure};
 use super::settings::HqpSettings;
@@ -83,15 +81,22 @@ pub struct DenseHqp {
 
 impl DenseHqp {
     /// Preallocates every buffer for the structure of `problem` (its sizes; its values are not
-    /// read). Today's kernels at every size ([`DenseKernels::Native`]): the solve allocates
-    /// nothing.
+    /// read), with the kernels [`DenseKernels::Auto`] picks for its size: faer's from
+    /// [`super::FAER_MIN_VARIABLES`] variables up where they are allocation-free, today's below.
+    /// A solve on the thread that built the solver allocates nothing.
     pub fn new(problem: &HqpProblem, settings: HqpSettings) -> Result<Self, Error> {
-        Self::with_kernels(problem, settings, DenseKernels::Native)
+        Self::with_kernels(problem, settings, DenseKernels::Auto)
     }
 
-    /// [`DenseHqp::new`] with the dense kernels chosen by the caller: faer's are faster on the
-    /// larger problems but allocate per solve (module `kernels`); the results agree with
-    /// today's to round-off.
+    /// Whether this solver's factorisations and products run on faer's kernels (chosen at
+    /// construction, see [`DenseKernels`]).
+    pub fn on_faer(&self) -> bool {
+        matches!(self.kernels, Kernels::Faer(_))
+    }
+
+    /// [`DenseHqp::new`] with the dense kernels chosen by the caller ([`DenseKernels::Native`]
+    /// or [`DenseKernels::Faer`] at every size, to compare them); the results agree with each
+    /// other to round-off.
     pub fn with_kernels(
         problem: &HqpProblem,
         settings: HqpSettings,
@@ -329,13 +334,12 @@ impl DenseHqp {
                     self.ht[j + i * n] = self.ebar[i + j * me];
                 }
             }
-            let rank = qr(
+            let rank = self.kernels.pivoted_qr(
                 ColMajorMut::new(&mut self.ht, n, n, me),
                 &mut self.tau_h,
                 &mut self.perm_h,
                 &mut self.norms,
                 rank_tol,
-                true,
             );
             let y = &mut self.chi0;
             for (v, &row) in y[..rank].iter_mut().zip(&self.perm_h) {
@@ -512,13 +516,12 @@ impl DenseHqp {
                     self.ht[j + i * n] = self.hbuf[i + j * ldh];
                 }
             }
-            let rank = qr(
+            let rank = self.kernels.pivoted_qr(
                 ColMajorMut::new(&mut self.ht, n, r, m),
                 &mut self.tau_h,
                 &mut self.perm_h,
                 &mut self.norms,
                 self.settings.rank_tolerance * h_norm,
-                true,
             );
             self.tmp_n[..r].copy_from_slice(&self.cbuf[..r]);
             apply_qt(&self.ht, n, r, &self.tau_h, rank, &mut self.tmp_n);

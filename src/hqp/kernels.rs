@@ -2,8 +2,8 @@
 //! the active-set method's `H N`), the basis update `Z ← Z Q₂`, and the working set's QR with
 //! the basis N of its null space.
 //!
-//! Two implementations, chosen once per [`super::DenseHqp`] ([`DenseKernels`]; `Auto` by the
-//! number of variables against [`FAER_MIN_VARIABLES`]):
+//! Two implementations, chosen once per [`super::DenseHqp`] ([`DenseKernels`]; the default,
+//! `Auto`, by the number of variables against [`FAER_MIN_VARIABLES`]):
 //! today's hand-written kernels of [`super::linalg`] (unblocked Householder, axpy products),
 //! which win at the Panda's size, and faer's (SIMD blocked matrix products, blocked Householder
 //! QR applied as block reflectors), which win on the larger levels of dual arms and humanoids.
@@ -12,20 +12,24 @@
 //! multipliers) reads either. The crossover, [`FAER_MIN_VARIABLES`], comes from
 //! `cargo bench --bench hqp` (its scaling section).
 //!
-//! The rank-revealing (column-pivoted) QRs stay on today's kernel in both cases, so the rank
-//! decisions are the same code: faer 0.21's `col_pivoting::factor::qr_in_place` (`Par::Seq`)
-//! is unblocked and was slower at every shape the cascade factors (measured with
-//! `cargo test --release --lib kernel_timings -- --ignored --nocapture`: 15×30 48.9 vs 4.9 µs,
-//! 60×120 786 vs 218 µs, 120×60 293 vs 238 µs, 120×120 1169 vs 756 µs).
+//! The rank-revealing (column-pivoted) QRs (`Eᵀ`, `(A_k Z)ᵀ`, the active-set method's
+//! `B = H N`) take faer's `col_pivoting::factor::qr_in_place` from 40 rows up and today's below;
+//! both pick the column of largest remaining norm, and the rank is decided on R's diagonal by the
+//! same rule (`|R_jj| > tol`, stopping at the first that is not). faer 0.21's was slower at every
+//! shape; 0.24's updates the trailing norms with SIMD and wins from 40 × 40 (`cargo test --release
+//! --lib kernel_timings -- --ignored --nocapture`: 40×40 20.1 vs 29.0 µs, 60×120 174 vs 301 µs,
+//! 120×60 75 vs 227 µs; it loses on the wide 15×30 and 33×150, 11.8 vs 7.5 and 97 vs 93 µs).
 //!
-//! faer always runs with `Par::Seq` (no threads) and its QR in workspace sized at construction,
-//! but **a solve on faer's kernels is not allocation-free**: faer 0.21's matrix product goes to
-//! `gemm` 0.18, which allocates its packing buffers on each call above nano-gemm's sizes (also
-//! inside the block-reflector application; the allocation counter of `tests/hqp_no_alloc.rs`
-//! saw 1122 allocations in one n = 60 solve, 1353 with only the QR and basis on faer). So [`super::DenseHqp::new`] keeps today's kernels at every size (the
-//! controller's step allocates nothing), and faer is the caller's choice
-//! ([`DenseKernels::Auto`] or [`DenseKernels::Faer`] through [`super::DenseHqp::with_kernels`])
-//! for work outside the real-time loop, where it is faster on the larger problems.
+//! **Allocation-free.** faer runs with `Par::Seq` (no threads), its QR and block reflectors in
+//! workspace sized at construction. faer 0.24 hands a matrix product to nano-gemm (small sizes)
+//! or, on x86-64 with AVX2 + FMA or AVX-512, to its own kernels, which pack into one per-thread
+//! buffer made at the thread's first product; [`Kernels::new`] makes that product, so a solve on
+//! the thread that built the solver allocates nothing (`tests/hqp_no_alloc.rs` counts, at n = 60
+//! and 120 on faer). On a thread of its own the first solve allocates that buffer once. Without
+//! those instruction sets faer's products go to `gemm`, which allocates its packing buffers on
+//! every call (faer 0.21, on `gemm` 0.18, did so everywhere: 1122 allocations in one n = 60
+//! solve); there [`DenseKernels::Auto`] keeps today's kernels at every size
+//! ([`faer_is_allocation_free`]).
 
 use super::linalg::{apply_q, qr, ColMajor, ColMajorMut};
 use super::nullspace::NullSpace;
@@ -34,6 +38,7 @@ use faer::linalg::householder::{
     apply_block_householder_sequence_on_the_left_in_place_scratch,
     apply_block_householder_sequence_on_the_left_in_place_with_conj,
 };
+use faer::linalg::qr::col_pivoting::factor as colpiv;
 use faer::linalg::qr::no_pivoting::factor as nopiv;
 use faer::{Accum, Conj, MatMut, MatRef, Par};
 use std::mem::MaybeUninit;
@@ -47,28 +52,51 @@ pub const FAER_MIN_VARIABLES: usize = 30;
 /// SIMD kernels costs more than the product (measured in the whole solve at n = 14).
 const FAER_MIN_PRODUCT: usize = 16 * 16 * 16;
 
-/// Smallest working set (`nv` variables, `w` rows) whose QR and basis faer takes: its blocked
-/// QR lost at 30 × 10 and 30 × 15 and won from 60 × 20 (`kernel_timings`).
-fn faer_working_set(nv: usize, w: usize) -> bool {
-    nv >= 40 && w >= 8
+/// Smallest working set (`nv` variables) whose QR and basis faer takes: its blocked QR and
+/// block reflectors tied at 30 × 10 and 30 × 15 and won from 60 × 4 on (`kernel_timings`,
+/// faer 0.24: 60 × 4 10.2 vs 22.8 µs, 150 × 4 31.6 vs 115.5 µs, 120 × 60 260 vs 672 µs).
+fn faer_working_set(nv: usize) -> bool {
+    nv >= 40
+}
+
+/// Smallest pivoted QR (`m × q`) that faer takes: its column-pivoted QR lost at 15 × 30 and
+/// 30 × 15, tied at 30 × 60 and won from 60 × 20 (`kernel_timings`, faer 0.24).
+fn faer_pivoted(m: usize, q: usize) -> bool {
+    m >= 40 && q >= 16
 }
 
 /// faer's recommended block size for an m × n QR, at most n (and at least 1).
 fn blocksize(m: usize, n: usize) -> usize {
-    nopiv::recommended_blocksize::<f64>(m, n).min(n).max(1)
+    nopiv::recommended_block_size::<f64>(m, n).min(n).max(1)
+}
+
+/// Whether faer's matrix products run allocation-free on this machine: x86-64 with AVX-512, or
+/// with AVX2 and FMA (module docs). [`DenseKernels::Auto`] uses faer only then.
+pub fn faer_is_allocation_free() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+            || (std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
 }
 
 /// Which dense kernels a [`super::DenseHqp`] uses for its factorisations and products.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum DenseKernels {
-    /// Always the hand-written kernels: allocation-free, bit for bit the solver before faer, the
-    /// choice of [`super::DenseHqp::new`].
+    /// faer from [`FAER_MIN_VARIABLES`] variables up where its products are allocation-free
+    /// ([`faer_is_allocation_free`]), the hand-written kernels otherwise: the choice of
+    /// [`super::DenseHqp::new`]. The Panda's HQP (7 variables) runs on the hand-written ones.
     #[default]
-    Native,
-    /// faer from [`FAER_MIN_VARIABLES`] variables up, the hand-written kernels below (allocates
-    /// per solve above the crossover; see the module docs).
     Auto,
-    /// faer at every size (to measure the crossover, and to test faer on small problems); still
+    /// Always the hand-written kernels: bit for bit the solver before faer.
+    Native,
+    /// faer at every size and on every machine (to measure the crossover, and to test faer on
+    /// small problems; allocates per solve where [`faer_is_allocation_free`] is false); still
     /// today's kernels for the products and working sets too small for faer to win.
     Faer,
 }
@@ -77,7 +105,7 @@ impl DenseKernels {
     /// Whether a problem of `n` variables runs on faer.
     pub(crate) fn uses_faer(self, n: usize) -> bool {
         match self {
-            Self::Auto => n >= FAER_MIN_VARIABLES,
+            Self::Auto => n >= FAER_MIN_VARIABLES && faer_is_allocation_free(),
             Self::Native => false,
             Self::Faer => true,
         }
@@ -103,6 +131,10 @@ pub(crate) struct FaerWork {
     q2: Vec<f64>,
     /// `Z Q₂` before it replaces Z.
     zq: Vec<f64>,
+    /// `G_Wᵀ` before faer's QR, for today's if faer finds it rank deficient.
+    gw: Vec<f64>,
+    /// The inverse column permutation of faer's pivoted QR.
+    perm_inv: Vec<usize>,
     unit: Vec<f64>,
 }
 
@@ -118,7 +150,12 @@ impl Kernels {
         let qr = nopiv::qr_in_place_scratch::<f64>(size, size, bs, Par::Seq, Default::default());
         let apply =
             apply_block_householder_sequence_on_the_left_in_place_scratch::<f64>(size, bs, size);
-        let bytes = qr.size_bytes().max(apply.size_bytes());
+        let pivoted =
+            colpiv::qr_in_place_scratch::<usize, f64>(size, size, 1, Par::Seq, Default::default());
+        let bytes = qr
+            .size_bytes()
+            .max(apply.size_bytes())
+            .max(pivoted.size_bytes());
         let mut k = Self::Faer(Box::new(FaerWork {
             size,
             // Room for the request plus its alignment.
@@ -126,6 +163,8 @@ impl Kernels {
             coeff: vec![0.0; bs * size],
             q2: vec![0.0; size * size],
             zq: vec![0.0; size * size],
+            gw: vec![0.0; size * size],
+            perm_inv: vec![0; size],
             unit: vec![0.0; size],
         }));
         k.warm_up(size);
@@ -133,7 +172,7 @@ impl Kernels {
     }
 
     /// One product at the largest size, so that faer's first-use set-up (cache sizes, the
-    /// thread-local packing buffers of its matrix product) happens here, not in a solve.
+    /// per-thread packing buffer of its matrix product) happens here, not in a solve.
     fn warm_up(&mut self, n: usize) {
         if let Self::Faer(w) = self {
             let a = vec![1.0; n * n];
@@ -163,10 +202,63 @@ impl Kernels {
         }
     }
 
+    /// Column-pivoted Householder QR `A Π = Q R` of `a` (m × q) in place with rank tolerance
+    /// `tol`, as [`super::linalg::qr`] with `pivot`: the same layout, `perm`, and rank (the
+    /// leading diagonal entries of R with `|R_jj| > tol`, stopping at the first that is not;
+    /// faer factors every column, today's kernel stops there, and nothing reads past the rank).
+    /// Allocation-free.
+    pub(crate) fn pivoted_qr(
+        &mut self,
+        a: ColMajorMut,
+        tau: &mut [f64],
+        perm: &mut [usize],
+        norms: &mut [f64],
+        tol: f64,
+    ) -> usize {
+        let (m, q) = (a.rows, a.cols);
+        let work = match self {
+            Self::Faer(work) if faer_pivoted(m, q) && q <= work.size => work,
+            _ => return qr(a, tau, perm, norms, tol, true),
+        };
+        // faer scales by the largest column norm: a zero (or subnormal) matrix has rank 0 by
+        // either kernel, and today's says so without dividing by it.
+        let largest = (0..q)
+            .map(|j| super::linalg::norm(&a.data[j * a.ld..j * a.ld + m]))
+            .fold(0.0, f64::max);
+        if largest <= tol.max(1e-290) {
+            return qr(a, tau, perm, norms, tol, true);
+        }
+        let size = m.min(q);
+        let ColMajorMut { data, ld, .. } = a;
+        let mut mat = MatMut::from_column_major_slice_with_stride_mut(data, m, q, ld);
+        let h = MatMut::from_column_major_slice_with_stride_mut(&mut work.coeff, 1, size, 1);
+        colpiv::qr_in_place(
+            mat.as_mut(),
+            h,
+            &mut perm[..q],
+            &mut work.perm_inv[..q],
+            Par::Seq,
+            MemStack::new(&mut work.stack),
+            Default::default(),
+        );
+        let mut rank = 0;
+        while rank < size && mat[(rank, rank)].abs() > tol {
+            // faer's t (H = I − v vᵀ / t): LAPACK's τ = 1/t (t = ∞: H = I).
+            tau[rank] = 1.0 / work.coeff[rank];
+            rank += 1;
+        }
+        rank
+    }
+
     /// Householder QR of `G_Wᵀ` (`gw`, nv × w, leading dimension `ld`) in place, as
     /// `linalg::qr` without pivoting (reflectors and τ in its layout, for the multipliers), and
     /// `N = Q[:, w..nv]` into `nmat` (nv × (nv − w), leading dimension `ld`): the basis of the
     /// working set's null space. Allocation-free.
+    ///
+    /// faer's QR leaves a column whose remaining norm is below `16 (nv − j) ε` of its norm
+    /// without a reflector (a staircase R); the active-set method keeps W independent, but if
+    /// that happens anyway `G_Wᵀ` is restored and factored by today's kernel, which always
+    /// makes w reflectors.
     #[allow(clippy::too_many_arguments)] // reason: LAPACK-style buffers, as `linalg::qr`
     pub(crate) fn working_set_basis(
         &mut self,
@@ -180,36 +272,61 @@ impl Kernels {
         nmat: &mut [f64],
     ) {
         let work = match self {
-            Self::Faer(work) if nv > w && faer_working_set(nv, w) => work,
-            _ => {
-                qr(
-                    ColMajorMut::new(gw, ld, nv, w),
-                    tau,
-                    perm,
-                    norms,
-                    0.0,
-                    false,
-                );
-                for (k, j) in (w..nv).enumerate() {
-                    let c = &mut nmat[k * ld..k * ld + nv];
-                    c.fill(0.0);
-                    c[j] = 1.0;
-                    apply_q(gw, ld, nv, tau, w, c);
-                }
+            Self::Faer(work) if nv > w && w > 0 && faer_working_set(nv) => Some(work),
+            _ => None,
+        };
+        if let Some(work) = work {
+            if Self::faer_working_set_basis(work, gw, ld, nv, w, tau, nmat) {
                 return;
             }
-        };
+        }
+        qr(
+            ColMajorMut::new(gw, ld, nv, w),
+            tau,
+            perm,
+            norms,
+            0.0,
+            false,
+        );
+        for (k, j) in (w..nv).enumerate() {
+            let c = &mut nmat[k * ld..k * ld + nv];
+            c.fill(0.0);
+            c[j] = 1.0;
+            apply_q(gw, ld, nv, tau, w, c);
+        }
+    }
+
+    /// [`Kernels::working_set_basis`] on faer; false (with `gw` restored) if faer's QR found
+    /// fewer than w independent columns.
+    fn faer_working_set_basis(
+        work: &mut FaerWork,
+        gw: &mut [f64],
+        ld: usize,
+        nv: usize,
+        w: usize,
+        tau: &mut [f64],
+        nmat: &mut [f64],
+    ) -> bool {
         debug_assert!(nv <= work.size);
+        for j in 0..w {
+            work.gw[j * nv..(j + 1) * nv].copy_from_slice(&gw[j * ld..j * ld + nv]);
+        }
         let bs = blocksize(nv, w);
         let mut a = MatMut::from_column_major_slice_with_stride_mut(gw, nv, w, ld);
         let mut h = MatMut::from_column_major_slice_with_stride_mut(&mut work.coeff, bs, w, bs);
-        nopiv::qr_in_place(
+        let info = nopiv::qr_in_place(
             a.as_mut(),
             h.as_mut(),
             Par::Seq,
             MemStack::new(&mut work.stack),
             Default::default(),
         );
+        if info.rank < w {
+            for j in 0..w {
+                gw[j * ld..j * ld + nv].copy_from_slice(&work.gw[j * nv..(j + 1) * nv]);
+            }
+            return false;
+        }
         // Block j0.. holds its reflectors' t on its diagonal: LAPACK's τ = 1/t (t = ∞: H = I).
         for (j, t) in tau[..w].iter_mut().enumerate() {
             *t = 1.0 / h[(j % bs, j)];
@@ -228,6 +345,7 @@ impl Kernels {
             Par::Seq,
             MemStack::new(&mut work.stack),
         );
+        true
     }
 
     /// `Z ← Z Q[:, rank..r]`, as [`NullSpace::eliminate_qr`]: faer forms `Q₂` once and takes one
@@ -320,6 +438,15 @@ mod tests {
             (120, 40),
             (120, 80),
             (120, 120),
+            (20, 60),
+            (20, 120),
+            (30, 120),
+            (33, 150),
+            (40, 40),
+            (60, 4),
+            (150, 4),
+            (150, 8),
+            (150, 30),
         ] {
             let a0: Vec<f64> = (0..m * q).map(|_| lcg(&mut s)).collect();
             let mut a = a0.clone();

@@ -66,7 +66,7 @@ mod working_set;
 
 pub use clarabel::{ClarabelHqp, KktSolver};
 pub use dense::DenseHqp;
-pub use kernels::{DenseKernels, FAER_MIN_VARIABLES};
+pub use kernels::{faer_is_allocation_free, DenseKernels, FAER_MIN_VARIABLES};
 pub use problem::{Constraints, HqpProblem, HqpStructure, Level};
 pub use settings::HqpSettings;
 pub use solution::{HqpSolution, LevelStatus};

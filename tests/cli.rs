@@ -430,3 +430,34 @@ fn replay_dynamics_writes_the_model_torques_per_sample() {
         );
     }
 }
+
+/// A reader that stops early (`preimpact frames | head -0`): the write fails with a broken pipe,
+/// and the command ends quietly with success instead of panicking (Rust's `println!` panics on
+/// it: exit 101, "failed printing to stdout"). Every command prints through the same macro.
+#[test]
+fn a_closed_pipe_ends_the_command_quietly() {
+    use std::process::{Command, Stdio};
+    for args in [
+        &["frames"][..],
+        &["model", "--q", &list(&Q)],
+        &["replay-dynamics", "data/recording.csv"],
+    ] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_preimpact"))
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("spawn preimpact");
+        // Close the read end before the child writes (it loads the model first).
+        drop(child.stdout.take());
+        let out = child.wait_with_output().expect("wait");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            out.status.success(),
+            "{args:?}: {:?}, stderr: {stderr}",
+            out.status
+        );
+        assert!(stderr.is_empty(), "{args:?}: stderr {stderr}");
+    }
+}

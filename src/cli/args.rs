@@ -130,12 +130,12 @@ pub fn matrix_rows<R: nalgebra::Dim, C: nalgebra::Dim, S: nalgebra::RawStorage<f
 }
 
 /// Prints a JSON object, or `key: value` lines.
-pub fn print_object(out: &serde_json::Value, json: bool) -> Result<(), serde_json::Error> {
+pub fn print_object(out: &serde_json::Value, json: bool) -> Result<(), Box<dyn std::error::Error>> {
     if json {
-        println!("{}", serde_json::to_string(out)?);
+        outln!("{}", serde_json::to_string(out)?)?;
     } else if let serde_json::Value::Object(map) = out {
         for (k, v) in map {
-            println!("{k}: {v}");
+            outln!("{k}: {v}")?;
         }
     }
     Ok(())

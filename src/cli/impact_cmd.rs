@@ -237,13 +237,18 @@ pub fn run_identify(a: IdentifyArgs) -> Result<(), Box<dyn std::error::Error>> {
             map.remove("samples");
         }
         print_object(&out, false)?;
-        println!("samples: v_before,v_after,peak_force,impulse,m_eff,e,T");
+        outln!("samples: v_before,v_after,peak_force,impulse,m_eff,e,T")?;
         for s in &id.samples {
             let m = s.effective_mass.map_or("-".to_owned(), |m| m.to_string());
-            println!(
+            outln!(
                 "  {},{},{},{},{m},{},{}",
-                s.v_before, s.v_after, s.peak_force, s.impulse, s.restitution, s.duration
-            );
+                s.v_before,
+                s.v_after,
+                s.peak_force,
+                s.impulse,
+                s.restitution,
+                s.duration
+            )?;
         }
     }
     Ok(())

@@ -1,5 +1,15 @@
 //! Argument definitions and the subcommands.
 
+/// `println!` that returns the write error instead of panicking on it: with the output piped
+/// into a reader that stops early (`preimpact model | head`), the command ends with a
+/// [`std::io::ErrorKind::BrokenPipe`] error, which `main` treats as a normal end.
+macro_rules! outln {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*)
+    }};
+}
+
 mod args;
 mod impact_cmd;
 mod model_cmd;
@@ -63,7 +73,7 @@ pub fn run(cli: Cli) -> Result<(), Box<dyn std::error::Error>> {
                 let parent = f
                     .parent
                     .map_or("world".to_owned(), |j| model.joints[j].name.clone());
-                println!("{}\t{:?}\t{parent}", f.name, f.kind);
+                outln!("{}\t{:?}\t{parent}", f.name, f.kind)?;
             }
             Ok(())
         }

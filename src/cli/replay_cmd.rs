@@ -64,11 +64,11 @@ pub fn run(a: ReplayArgs) -> Result<(), Box<dyn std::error::Error>> {
         write_torques(&model, &mut data, friction, &rec, &settings, path)?;
     }
     if a.json {
-        println!("{}", serde_json::to_string(&report)?);
+        outln!("{}", serde_json::to_string(&report)?)?;
     } else {
-        println!("samples: {}", report.samples);
+        outln!("samples: {}", report.samples)?;
         for (i, r) in report.rms.iter().enumerate() {
-            println!("joint {}: RMS residual {:.4} N·m", i + 1, r);
+            outln!("joint {}: RMS residual {:.4} N·m", i + 1, r)?;
         }
     }
     Ok(())

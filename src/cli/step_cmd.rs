@@ -191,8 +191,8 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         print_object(&serde_json::to_value(&summary)?, true)?;
         return Ok(());
     }
-    println!("impacts (peaks over 100 ms from first contact; τ includes gravity):");
-    println!(
+    outln!("impacts (peaks over 100 ms from first contact; τ includes gravity):")?;
+    outln!(
         "{:>8} {:>6} {:>9} {}",
         "t [s]",
         "beta",
@@ -200,10 +200,10 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
         (1..=n)
             .map(|i| format!("{:>8}", format!("|τ{i}|")))
             .collect::<String>()
-    );
+    )?;
     for i in &summary.impacts {
         let taus: String = i.peak_abs_tau.iter().map(|x| format!("{x:>8.2}")).collect();
-        println!("{:>8.2} {:>6.2} {:>9.2} {taus}", i.t, i.beta, i.peak_force);
+        outln!("{:>8.2} {:>6.2} {:>9.2} {taus}", i.t, i.beta, i.peak_force)?;
     }
     if let serde_json::Value::Object(mut m) = serde_json::to_value(&summary)? {
         m.remove("impacts");

@@ -31,7 +31,7 @@
 //! solve); there [`DenseKernels::Auto`] keeps today's kernels at every size
 //! ([`faer_is_allocation_free`]).
 
-use super::linalg::{apply_q, qr, ColMajor, ColMajorMut};
+use super::linalg::{q_column, qr, ColMajor, ColMajorMut};
 use super::nullspace::NullSpace;
 use faer::dyn_stack::MemStack;
 use faer::linalg::householder::{
@@ -135,7 +135,6 @@ pub(crate) struct FaerWork {
     gw: Vec<f64>,
     /// The inverse column permutation of faer's pivoted QR.
     perm_inv: Vec<usize>,
-    unit: Vec<f64>,
 }
 
 impl Kernels {
@@ -165,7 +164,6 @@ impl Kernels {
             zq: vec![0.0; size * size],
             gw: vec![0.0; size * size],
             perm_inv: vec![0; size],
-            unit: vec![0.0; size],
         }));
         k.warm_up(size);
         k
@@ -289,10 +287,7 @@ impl Kernels {
             false,
         );
         for (k, j) in (w..nv).enumerate() {
-            let c = &mut nmat[k * ld..k * ld + nv];
-            c.fill(0.0);
-            c[j] = 1.0;
-            apply_q(gw, ld, nv, tau, w, c);
+            q_column(gw, ld, nv, tau, w, j, &mut nmat[k * ld..]);
         }
     }
 
@@ -368,11 +363,7 @@ impl Kernels {
         }
         let keep = r - rank;
         for k in 0..keep {
-            let u = &mut w.unit[..r];
-            u.fill(0.0);
-            u[rank + k] = 1.0;
-            apply_q(qr, ldq, r, tau, rank, u);
-            w.q2[k * n..k * n + r].copy_from_slice(u);
+            q_column(qr, ldq, r, tau, rank, rank + k, &mut w.q2[k * n..]);
         }
         if keep > 0 {
             let dst = MatMut::from_column_major_slice_with_stride_mut(&mut w.zq, n, keep, n);

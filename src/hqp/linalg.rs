@@ -266,6 +266,23 @@ pub(crate) fn apply_qt(a: &[f64], lda: usize, m: usize, tau: &[f64], nref: usize
     }
 }
 
+/// `out = Q e_j`, column j of the orthogonal factor of a [`qr`] factorisation (its first `nref`
+/// reflectors, m rows); `out` has length ≥ m.
+pub(crate) fn q_column(
+    a: &[f64],
+    lda: usize,
+    m: usize,
+    tau: &[f64],
+    nref: usize,
+    j: usize,
+    out: &mut [f64],
+) {
+    let out = &mut out[..m];
+    out.fill(0.0);
+    out[j] = 1.0;
+    apply_q(a, lda, m, tau, nref, out);
+}
+
 /// `y ← Q y` with the first `nref` reflectors of a [`qr`] factorisation (m rows).
 pub(crate) fn apply_q(a: &[f64], lda: usize, m: usize, tau: &[f64], nref: usize, y: &mut [f64]) {
     for j in (0..nref).rev() {

@@ -4,7 +4,7 @@
 
 use super::kernels::Kernels;
 use super::linalg::{
-    apply_q, apply_reflector, make_reflector, matvec, matvec_t, ColMajor, ColMajorMut,
+    apply_reflector, make_reflector, matvec, matvec_t, q_column, ColMajor, ColMajorMut,
 };
 
 /// The orthonormal basis Z of the current null space, n × r (column-major, leading dimension n),
@@ -60,10 +60,7 @@ impl NullSpace {
         }
         let keep = r - rank;
         for k in 0..keep {
-            let w = &mut self.w[..r];
-            w.fill(0.0);
-            w[rank + k] = 1.0;
-            apply_q(qr, ldq, r, tau, rank, w);
+            q_column(qr, ldq, r, tau, rank, rank + k, &mut self.w);
             let out = &mut self.tmp[k * n..(k + 1) * n];
             times_z(&self.z, self.identity, n, r, &self.w[..r], out);
         }

@@ -13,6 +13,8 @@ step() { printf '\n==> %s\n' "$*"; }
 step "format and lints (Rust)"
 cargo fmt --all --check
 cargo clippy --workspace --all-targets --locked -- -D warnings
+step "API docs (rustdoc: every intra-doc link resolves, no stray HTML)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
 
 step "format, lints and types (Python)"
 "$ROOT/.venv/bin/ruff" format --check scripts tests/python bridge/python

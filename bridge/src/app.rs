@@ -78,8 +78,8 @@ pub struct RunArgs {
     /// Output options.
     #[command(flatten)]
     pub output: OutputArgs,
-    /// Write every FMU output at every step to DIR/<robot id>.fmu.csv (README, "Recording");
-    /// DIR is created if missing.
+    /// Write every FMU output at every step to DIR/ROBOT.fmu.csv, one file per robot id
+    /// (README, "Recording"); DIR is created if missing.
     #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
 }

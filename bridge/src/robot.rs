@@ -97,7 +97,7 @@ pub struct Progress {
     pub t_ns: AtomicI64,
     /// Simulated time of the first accepted state, ns.
     pub t0_ns: AtomicI64,
-    /// Wall time of the first accepted state, ns since [`Progress::epoch`]; 0 = not yet.
+    /// Wall time of the first accepted state, ns since the `epoch` passed to [`serve`]; 0 = not yet.
     pub wall0_ns: AtomicU64,
     /// Set when the robot's thread is done.
     pub done: AtomicBool,

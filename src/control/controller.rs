@@ -29,11 +29,11 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Targets {
-    /// Impact point on the surface, world frame [m].
+    /// Impact point on the surface, world frame \[m\].
     pub impact_position: [f64; 3],
     /// Outward surface normal, world frame (normalised internally).
     pub impact_normal: [f64; 3],
-    /// Desired peak impact force [N].
+    /// Desired peak impact force \[N\].
     pub impact_force: f64,
     /// Impacts per request.
     pub impact_repetitions: u32,
@@ -62,9 +62,9 @@ impl Default for Targets {
 pub struct ControllerState {
     /// Whether the first step has happened (q* starts at the first measured q).
     pub initialized: bool,
-    /// Time of the last step [s].
+    /// Time of the last step \[s\].
     pub t: f64,
-    /// The integrated reference q* [rad].
+    /// The integrated reference q* \[rad\].
     pub q_star: Vec<f64>,
     /// The last HQP solution q̇* [rad/s].
     pub dq_star: Vec<f64>,
@@ -86,7 +86,7 @@ pub struct ControllerState {
     /// How often q* was reset to the measured q (tracking error above the limit).
     pub resyncs: u64,
     /// Normal effective mass of the current impact (`1/(n̂ᵀ Ω n̂)`, eq. 11, without friction; see
-    /// [`crate::impact::NormalMass`]), at q* when its approach started [kg]; 0 before the first
+    /// [`crate::impact::NormalMass`]), at q* when its approach started \[kg\]; 0 before the first
     /// approach.
     pub effective_mass: f64,
     /// The external-torque observer.
@@ -102,15 +102,15 @@ pub struct ControllerState {
 /// What a step reports besides τ.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Diagnostics {
-    /// q* after this step [rad].
+    /// q* after this step \[rad\].
     pub q_star: Vec<f64>,
     /// q̇* of this step [rad/s].
     pub dq_star: Vec<f64>,
-    /// Measured tool position [m] and linear, angular velocity (world) [m/s, rad/s].
+    /// Measured tool position \[m\] and linear, angular velocity (world) [m/s, rad/s].
     pub tool_position: [f64; 3],
     /// See `tool_position`.
     pub tool_velocity: [f64; 6],
-    /// Reference tool position of the planner [m].
+    /// Reference tool position of the planner \[m\].
     pub reference_position: [f64; 3],
     /// Dynamic impact measure w(q*) (eq. 12), unnormalised.
     pub w: f64,
@@ -125,13 +125,13 @@ pub struct Diagnostics {
     /// Impulse eq. 10 predicts for it [N·s].
     pub predicted_impulse: f64,
     /// Normal effective mass (`1/(n̂ᵀ Ω n̂)`, eq. 11, without friction;
-    /// [`crate::impact::NormalMass`]) [kg].
+    /// [`crate::impact::NormalMass`]) \[kg\].
     pub effective_mass: f64,
     /// Reference tool linear velocity of the planner, world frame [m/s].
     pub reference_velocity: [f64; 3],
     /// The momentum observer's estimate of the external joint torques r [N·m].
     pub external_torque: Vec<f64>,
-    /// The contact force at the tool that explains r, `(Jᵀ)⁺ r`, world frame [N].
+    /// The contact force at the tool that explains r, `(Jᵀ)⁺ r`, world frame \[N\].
     pub contact_force: [f64; 3],
     /// Status of each HQP level.
     pub hqp_status: Vec<LevelStatus>,
@@ -189,7 +189,7 @@ pub struct BetaRamp {
     pub from: f64,
     /// β the ramp moves to.
     pub to: f64,
-    /// Time the ramp started [s].
+    /// Time the ramp started \[s\].
     pub start: f64,
 }
 
@@ -203,7 +203,7 @@ impl BetaRamp {
         }
     }
 
-    /// β at time `t` for a ramp lasting `ramp_time` [s].
+    /// β at time `t` for a ramp lasting `ramp_time` \[s\].
     pub fn at(&self, t: f64, ramp_time: f64) -> f64 {
         self.from + (self.to - self.from) * smoothstep((t - self.start) / ramp_time)
     }

@@ -46,7 +46,7 @@ impl Default for ObserverSettings {
 }
 
 impl ObserverSettings {
-    /// Checks the domain; `period` is the control period [s].
+    /// Checks the domain; `period` is the control period \[s\].
     pub fn validate(&self, period: f64) -> Result<(), Error> {
         let k = self.gain;
         check::within(
@@ -165,7 +165,7 @@ impl MomentumObserver {
 }
 
 /// The force part of the least-squares tool wrench ŵ with `Jᵀ ŵ = r` (world axes, at the tool
-/// frame's origin) [N]. `jacobian` is the 6 × n tool Jacobian (linear rows first).
+/// frame's origin) \[N\]. `jacobian` is the 6 × n tool Jacobian (linear rows first).
 pub fn contact_force_estimate(jacobian: &Matrix6xX<f64>, residual: &[f64]) -> Vector3<f64> {
     let n = jacobian.ncols();
     let mut jjt = Matrix6::<f64>::identity() * 1e-12;

@@ -15,13 +15,13 @@ use std::path::{Path, PathBuf};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Scenario {
-    /// Control period Δt [s]: q* integrates q̇* over it, the rate limiter uses it. Default 0.001 (1 kHz, the paper's).
+    /// Control period Δt \[s\]: q* integrates q̇* over it, the rate limiter uses it. Default 0.001 (1 kHz, the paper's).
     pub control_period: f64,
     /// URDF to load; `null` (default) is the bundled `models/panda.urdf`.
     pub urdf: Option<PathBuf>,
     /// Tool frame: its origin is the contact point and its Jacobian enters CLIK and w. Default `panda_hand_tcp`.
     pub tool_frame: String,
-    /// The contact point in the tool frame [m]: where the tool (or the payload it holds) touches
+    /// The contact point in the tool frame \[m\]: where the tool (or the payload it holds) touches
     /// the surface, e.g. the face of a rotor held at the TCP. The controller works at this point:
     /// Ω (eq. 11) and the impulse (eq. 10), CLIK (eq. 4), w (eq. 12) and the contact force
     /// estimate; an impact target is where this point meets the surface. Default the tool frame's
@@ -57,7 +57,7 @@ pub struct Scenario {
     pub hqp: HqpSettings,
     /// Torque saturation and rate limits.
     pub torque: TorqueSettings,
-    /// If the measured q is farther than this from q* in any joint [rad], q* is reset to q (after
+    /// If the measured q is farther than this from q* in any joint \[rad\], q* is reset to q (after
     /// a collision or a stall) rather than pulling with a large spring. Default 0.3.
     pub max_tracking_error: f64,
     /// Impacts to request at given times (used by `preimpact simulate`/experiments; the FMU and
@@ -95,9 +95,9 @@ impl Default for Scenario {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PayloadSpec {
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
-    /// Centre of mass in the tool frame [m]. Default the origin.
+    /// Centre of mass in the tool frame \[m\]. Default the origin.
     #[serde(default)]
     pub com: [f64; 3],
     /// Inertia about the centre of mass, tool-frame axes [kg·m²]. Default zero (point mass).
@@ -194,14 +194,14 @@ pub struct PreconfigurationSettings {
     pub alpha: f64,
     /// Weight β of the impact-measure task (eq. 16) when active. Default 0.7 (the paper's).
     pub beta: f64,
-    /// Time over which β ramps between 0 and its value (smoothstep, no torque jump) [s]. Default 1.
+    /// Time over which β ramps between 0 and its value (smoothstep, no torque jump) \[s\]. Default 1.
     pub ramp_time: f64,
     /// Whether the pre-configuration is active from the start (the FMU/bridge input overrides
     /// it). Default false.
     pub active: bool,
     /// Time at which it switches on, if any (the paper's t_m). Default none.
     pub activate_at: Option<f64>,
-    /// The Δt of eq. 14–17: how far ahead the linearised w and q are evaluated [s]. The paper's
+    /// The Δt of eq. 14–17: how far ahead the linearised w and q are evaluated \[s\]. The paper's
     /// literal choice is the control period, which makes both tasks ask for q̇ of order
     /// 1/Δt so that level 2 always saturates the velocity bounds (bang-bang null-space motion);
     /// the default 1 s asks for about one mid-range-error per second instead.
@@ -223,7 +223,7 @@ pub enum PreconfigurationMeasure {
     /// Walker's dynamic impact measure w, maximised (eq. 12, 16): the paper's.
     Walker,
     /// The limit-weighted joint torque per newton along the impact normal,
-    /// `½ Σ ((J_vᵀ n̂)_i / τ_max,i)²`, minimised ([`crate::tasks::impact_load`]; beyond the paper).
+    /// `½ Σ ((J_vᵀ n̂)_i / τ_max,i)²`, minimised ([`mod@crate::tasks::impact_load`]; beyond the paper).
     ImpactLoad,
 }
 
@@ -284,14 +284,14 @@ impl Default for TorqueSettings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ScheduledImpact {
-    /// Request time [s].
+    /// Request time \[s\].
     pub t: f64,
-    /// Impact point [m].
+    /// Impact point \[m\].
     pub position: [f64; 3],
     /// Outward surface normal. Default +z.
     #[serde(default = "up")]
     pub normal: [f64; 3],
-    /// Desired peak force [N].
+    /// Desired peak force \[N\].
     pub force: f64,
     /// Number of impacts. Default 1.
     #[serde(default = "one")]

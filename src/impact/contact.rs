@@ -108,7 +108,7 @@ pub struct Impulse {
 ///   μ, positive at μ = 0 and at μ = ‖f_s‖, so m_n is finite and lies between the two others.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NormalMass {
-    /// `m_n` [kg].
+    /// `m_n` \[kg\].
     pub mass: f64,
     /// The friction impulse per unit normal impulse, f (⟂ n̂) [-].
     pub friction_ratio: Vector3<f64>,

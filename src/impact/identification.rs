@@ -65,11 +65,11 @@ pub struct ImpactSample {
     pub v_before: f64,
     /// Normal velocity just after separation, `v⁺ ≥ 0` [m/s].
     pub v_after: f64,
-    /// Peak normal force [N].
+    /// Peak normal force \[N\].
     pub peak_force: f64,
     /// Normal impulse `∫F dt` over the contact [N·s].
     pub impulse: f64,
-    /// Effective mass along the normal `m_eff = 1/(n̂ᵀ Ω n̂)` (eq. 11) [kg], if known.
+    /// Effective mass along the normal `m_eff = 1/(n̂ᵀ Ω n̂)` (eq. 11) \[kg\], if known.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub effective_mass: Option<f64>,
 }
@@ -78,16 +78,16 @@ pub struct ImpactSample {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExtractionSettings {
-    /// A contact starts when `f_n` rises above this [N] and ends when it falls back below half of
+    /// A contact starts when `f_n` rises above this \[N\] and ends when it falls back below half of
     /// it (hysteresis against sensor noise). Default 2 N.
     pub force_threshold: f64,
-    /// Contacts closer than this are one impact (chattering bounces) [s]. Default 5 ms.
+    /// Contacts closer than this are one impact (chattering bounces) \[s\]. Default 5 ms.
     pub merge_gap: f64,
     /// Time skipped on each side of the contact before velocities are fitted, so the fit does
-    /// not see the force's ramp [s]. Default 2 ms.
+    /// not see the force's ramp \[s\]. Default 2 ms.
     pub guard: f64,
     /// Length of the window before (after) the contact over which `v_n` is fitted by a straight
-    /// line, extrapolated to the contact's start (end) [s]. Default 20 ms.
+    /// line, extrapolated to the contact's start (end) \[s\]. Default 20 ms.
     pub window: f64,
 }
 
@@ -109,18 +109,18 @@ pub struct IdentifiedImpact {
     pub v_before: f64,
     /// `v⁺` [m/s].
     pub v_after: f64,
-    /// Peak normal force [N].
+    /// Peak normal force \[N\].
     pub peak_force: f64,
     /// Normal impulse [N·s].
     pub impulse: f64,
-    /// Effective mass [kg], if known.
+    /// Effective mass \[kg\], if known.
     pub effective_mass: Option<f64>,
     /// `e_i = −v⁺/v⁻`.
     pub restitution: f64,
-    /// `T_i = P_i / peak force` [s], P_i eq. 10's impulse `(1 + e) m_i |v⁻_i|` when the mass is
+    /// `T_i = P_i / peak force` \[s\], P_i eq. 10's impulse `(1 + e) m_i |v⁻_i|` when the mass is
     /// known (e the identified restitution), else the measured impulse (module doc).
     pub duration: f64,
-    /// `impulse / peak force` [s], the measured ratio.
+    /// `impulse / peak force` \[s\], the measured ratio.
     pub measured_duration: f64,
 }
 
@@ -131,18 +131,18 @@ pub struct Identification {
     pub restitution: f64,
     /// 1.4826 · MAD of the `e_i` (a robust standard deviation).
     pub restitution_spread: f64,
-    /// T₀ of the fitted map, the duration at (`reference_mass`, `reference_speed`) [s]; with no
+    /// T₀ of the fitted map, the duration at (`reference_mass`, `reference_speed`) \[s\]; with no
     /// exponent identified, the geometric mean of the `T_i = impulse_i / peak_force_i`.
     pub effective_duration: f64,
     /// T₀ · 1.4826 · MAD of the ratios `T_i / T(m_i, v_i)`: the impacts' robust scatter about the
-    /// fitted map, in seconds at the reference point [s]. With no exponent identified this is
+    /// fitted map, in seconds at the reference point \[s\]. With no exponent identified this is
     /// 1.4826 · MAD of the `T_i`.
     pub effective_duration_spread: f64,
     /// Exponent a of the effective mass in T (0 when not identified).
     pub mass_exponent: f64,
     /// Exponent b of the approach speed in T (0 when not identified).
     pub speed_exponent: f64,
-    /// m_ref: geometric mean of the used impacts' effective masses, 1 kg when unknown [kg].
+    /// m_ref: geometric mean of the used impacts' effective masses, 1 kg when unknown \[kg\].
     pub reference_mass: f64,
     /// v_ref: geometric mean of the used impacts' approach speeds |v⁻| [m/s].
     pub reference_speed: f64,
@@ -586,13 +586,13 @@ pub enum ImpactFile {
     Table(Vec<ImpactSample>),
     /// A raw log (`t,v_n,f_n[,m_eff]`): time, normal velocity, normal force, effective mass.
     Log {
-        /// Time [s], increasing.
+        /// Time \[s\], increasing.
         t: Vec<f64>,
         /// Normal velocity [m/s].
         v_n: Vec<f64>,
-        /// Normal force [N].
+        /// Normal force \[N\].
         f_n: Vec<f64>,
-        /// Effective mass along the normal (eq. 11) [kg], if the log has the column.
+        /// Effective mass along the normal (eq. 11) \[kg\], if the log has the column.
         m_eff: Option<Vec<f64>>,
     },
 }

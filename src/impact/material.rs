@@ -31,7 +31,7 @@ pub struct ImpactMaterial {
     /// Restitution coefficient `e = −v⁺/v⁻`, 0 (plastic) … 1 (elastic).
     pub restitution: f64,
     /// Effective contact duration `T₀ = impulse / peak force` at `reference_mass` and
-    /// `reference_speed` [s], > 0.
+    /// `reference_speed` \[s\], > 0.
     pub effective_duration: f64,
     /// Exponent a of the effective mass in T. Default 0.
     #[serde(default)]
@@ -39,7 +39,7 @@ pub struct ImpactMaterial {
     /// Exponent b of the approach speed in T, < 1. Default 0.
     #[serde(default)]
     pub speed_exponent: f64,
-    /// m_ref [kg], > 0. Default 1.
+    /// m_ref \[kg\], > 0. Default 1.
     #[serde(default = "one")]
     pub reference_mass: f64,
     /// v_ref [m/s], > 0. Default 0.1.
@@ -108,7 +108,7 @@ impl ImpactMaterial {
         Ok(())
     }
 
-    /// The effective duration `T(m, v)` [s] of an impact of effective mass `m` [kg] at speed `v`
+    /// The effective duration `T(m, v)` \[s\] of an impact of effective mass `m` \[kg\] at speed `v`
     /// [m/s].
     pub fn duration(&self, mass: f64, speed: f64) -> f64 {
         self.effective_duration
@@ -116,8 +116,8 @@ impl ImpactMaterial {
             * (speed / self.reference_speed).powf(self.speed_exponent)
     }
 
-    /// The impulse [N·s] that yields peak force `force` [N] for a point of effective mass `mass`
-    /// [kg] along the normal: `‖F̂‖ = T(m, v) F` with `v = ‖F̂‖/((1 + e) m)`, solved in closed form,
+    /// The impulse [N·s] that yields peak force `force` \[N\] for a point of effective mass `mass`
+    /// \[kg\] along the normal: `‖F̂‖ = T(m, v) F` with `v = ‖F̂‖/((1 + e) m)`, solved in closed form,
     /// `‖F̂‖ = (T₀ F (m/m_ref)^a ((1 + e) m v_ref)^(−b))^(1/(1−b))`.
     pub fn impulse_for_force(&self, force: f64, mass: f64) -> f64 {
         let (a, b) = (self.mass_exponent, self.speed_exponent);
@@ -128,7 +128,7 @@ impl ImpactMaterial {
         base.powf(1.0 / (1.0 - b))
     }
 
-    /// The peak force [N] of impulse `impulse` [N·s] for effective mass `mass` [kg].
+    /// The peak force \[N\] of impulse `impulse` [N·s] for effective mass `mass` \[kg\].
     pub fn force_for_impulse(&self, impulse: f64, mass: f64) -> f64 {
         if impulse <= 0.0 {
             return 0.0;

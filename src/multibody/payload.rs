@@ -5,9 +5,9 @@ use nalgebra::{Matrix3, Vector3};
 /// of the frame it is attached to. Attach it with [`crate::Data::set_payload`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Payload {
-    /// Mass [kg], ≥ 0.
+    /// Mass \[kg\], ≥ 0.
     pub mass: f64,
-    /// Centre of mass in the attachment frame [m].
+    /// Centre of mass in the attachment frame \[m\].
     pub com: Vector3<f64>,
     /// Rotational inertia about its centre of mass, attachment-frame axes [kg·m²]; zero for a point mass.
     pub inertia_com: Matrix3<f64>,

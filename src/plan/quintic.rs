@@ -28,7 +28,7 @@ impl Quintic {
         }
     }
 
-    /// Duration [s].
+    /// Duration \[s\].
     pub fn duration(&self) -> f64 {
         self.duration
     }
@@ -116,12 +116,12 @@ impl Segment {
         Ok(())
     }
 
-    /// Start time [s].
+    /// Start time \[s\].
     pub fn t0(&self) -> f64 {
         self.t0
     }
 
-    /// End time [s].
+    /// End time \[s\].
     pub fn t_end(&self) -> f64 {
         self.t0 + self.timing.duration()
     }

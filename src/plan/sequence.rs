@@ -7,17 +7,17 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlannerSettings {
-    /// Height of the pre-impact pose above the impact point, along the surface normal [m]. Default 0.03.
+    /// Height of the pre-impact pose above the impact point, along the surface normal \[m\]. Default 0.03.
     pub pre_impact_height: f64,
-    /// Duration of the move from wherever the tool is to the pre-impact pose [s]. Default 3.
+    /// Duration of the move from wherever the tool is to the pre-impact pose \[s\]. Default 3.
     pub move_duration: f64,
-    /// Shortest approach from the pre-impact pose to the surface [s]. The approach lasts
+    /// Shortest approach from the pre-impact pose to the surface \[s\]. The approach lasts
     /// `max(this, 2 h / v)`; its quintic always lasts `2 h / v` (see [`approach_ramp`]), so a
     /// faster approach first waits at the pre-impact pose for the difference. Default 0.5.
     pub min_approach_duration: f64,
-    /// Duration of the retreat from the surface to the pre-impact pose [s]. Default 1.
+    /// Duration of the retreat from the surface to the pre-impact pose \[s\]. Default 1.
     pub retreat_duration: f64,
-    /// Time between the starts of two impacts of one request [s] (the paper: 3 s); when an
+    /// Time between the starts of two impacts of one request \[s\] (the paper: 3 s); when an
     /// approach and its retreat take longer, the next impact starts when the retreat ends. Default 3.
     pub impact_period: f64,
     /// Lowest and highest approach speed the planner accepts from the impact model [m/s].
@@ -26,14 +26,14 @@ pub struct PlannerSettings {
     /// See `min_approach_speed`.
     pub max_approach_speed: f64,
     /// How far past the nominal surface the reference may continue before the impact counts as
-    /// missed and the tool retreats [m]. Default 0.02 (a surface up to ~1.5 cm below the nominal
+    /// missed and the tool retreats \[m\]. Default 0.02 (a surface up to ~1.5 cm below the nominal
     /// one is still found: the tool lags the reference).
     pub overshoot: f64,
     /// The band test: contact when the tool is within this distance of the nominal surface (or
-    /// past it) and its normal velocity has dropped below half the approach speed [m]. Default 0.005.
+    /// past it) and its normal velocity has dropped below half the approach speed \[m\]. Default 0.005.
     pub contact_band: f64,
     /// The force test: contact when the estimated contact force along the surface's outward
-    /// normal (the external-torque observer's, [`ToolState::force`]) exceeds this [N]. Default 1
+    /// normal (the external-torque observer's, [`ToolState::force`]) exceeds this \[N\]. Default 1
     /// (the force of a gentle touch rises at ~1 N/ms: a higher threshold is a later detection; free
     /// motion in the built-in simulator stays below 0.01 N).
     pub contact_force_threshold: f64,
@@ -105,7 +105,7 @@ impl PlannerSettings {
 }
 
 /// Duration of the approach quintic from rest at height `h` above the surface to speed `v` at
-/// the surface, zero accelerations at both ends: `T = 2h/v` [s].
+/// the surface, zero accelerations at both ends: `T = 2h/v` \[s\].
 ///
 /// In normalised time τ = t/T and path s = depth/h this quintic has `s'(1) = r = vT/h` and
 /// `s''(τ) = τ(1 − τ)(60 − 24r + (60r − 120)τ)`; `s'(τ) = τ²((30 − 15r)τ² + (28r − 60)τ + 30 − 12r)`.
@@ -120,11 +120,11 @@ pub fn approach_ramp(h: f64, v: f64) -> f64 {
 /// One requested impact (or series of impacts at one force).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ImpactRequest {
-    /// Impact point on the surface, world frame [m].
+    /// Impact point on the surface, world frame \[m\].
     pub position: Vector3<f64>,
     /// Outward surface normal (unit), world frame.
     pub normal: Vector3<f64>,
-    /// Desired peak impact force [N].
+    /// Desired peak impact force \[N\].
     pub force: f64,
     /// How many impacts, `impact_period` apart.
     pub repetitions: u32,
@@ -167,11 +167,11 @@ impl From<ImpactCounts> for (u32, u32) {
 /// The measured tool state the planner watches for contact.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ToolState {
-    /// Tool position, world frame [m].
+    /// Tool position, world frame \[m\].
     pub position: Vector3<f64>,
     /// Tool linear velocity, world frame [m/s].
     pub velocity: Vector3<f64>,
-    /// Estimated external force on the tool, world frame [N] (the controller's momentum
+    /// Estimated external force on the tool, world frame \[N\] (the controller's momentum
     /// observer); zero where none is known.
     pub force: Vector3<f64>,
 }

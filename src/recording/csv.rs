@@ -6,9 +6,9 @@ use std::path::Path;
 pub struct Recording {
     /// Number of joints.
     pub nv: usize,
-    /// Time stamps [s].
+    /// Time stamps \[s\].
     pub t: Vec<f64>,
-    /// Joint positions, one `Vec` of length nv per sample [rad].
+    /// Joint positions, one `Vec` of length nv per sample \[rad\].
     pub q: Vec<Vec<f64>>,
     /// Joint velocities per sample [rad/s].
     pub dq: Vec<Vec<f64>>,

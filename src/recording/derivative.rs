@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DerivativeSettings {
-    /// Half-width of the time window around each sample [s]. Default 0.1 s (see `replay_dynamics` for how it was chosen).
+    /// Half-width of the time window around each sample \[s\]. Default 0.1 s (see `replay_dynamics` for how it was chosen).
     pub half_window: f64,
     /// Degree of the local polynomial (≥ 1). Default 2.
     pub degree: usize,

@@ -7,7 +7,7 @@ use crate::control::{Controller, Targets};
 use crate::{Data, Error, Payload};
 use serde::Serialize;
 
-/// How long after its first contact force an impact's peaks are collected [s].
+/// How long after its first contact force an impact's peaks are collected \[s\].
 pub const IMPACT_WINDOW: f64 = 0.1;
 
 /// A simulator for `ctl`: its model at rest at `q0`, the scenario's payload hanging at the tool
@@ -26,17 +26,17 @@ pub fn rig(ctl: &Controller, q0: &[f64], settings: SimSettings) -> Result<RigidS
 /// One control period of a run: what the controller commanded and where the robot went.
 #[derive(Clone, Copy, Debug)]
 pub struct Period<'a> {
-    /// Time at the start of the period [s].
+    /// Time at the start of the period \[s\].
     pub t: f64,
-    /// Joint positions at the end of the period [rad].
+    /// Joint positions at the end of the period \[rad\].
     pub q: &'a [f64],
     /// The torque applied over the period [N·m].
     pub tau: &'a [f64],
-    /// Measured tool height at the start of the period [m].
+    /// Measured tool height at the start of the period \[m\].
     pub tool_z: f64,
-    /// The planner's reference tool height [m].
+    /// The planner's reference tool height \[m\].
     pub reference_z: f64,
-    /// Normal contact force of the period's last substep [N].
+    /// Normal contact force of the period's last substep \[N\].
     pub contact_force: f64,
     /// Planner phase code ([`crate::plan::Phase`] `as u8`).
     pub phase: u8,
@@ -44,7 +44,7 @@ pub struct Period<'a> {
     pub beta: f64,
     /// Dynamic impact measure w(q*) (eq. 12).
     pub w: f64,
-    /// The observer's contact force estimate, world frame [N].
+    /// The observer's contact force estimate, world frame \[N\].
     pub contact_force_estimate: [f64; 3],
     /// The observer's external joint torques [N·m].
     pub external_torque: &'a [f64],
@@ -53,11 +53,11 @@ pub struct Period<'a> {
 /// The peaks of one impact over [`IMPACT_WINDOW`] from its first contact force.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct ImpactPeaks {
-    /// Time of the first contact force [s].
+    /// Time of the first contact force \[s\].
     pub t: f64,
-    /// Peak simulated contact force [N].
+    /// Peak simulated contact force \[N\].
     pub peak_force: f64,
-    /// Peak of the observer's contact force estimate along z [N].
+    /// Peak of the observer's contact force estimate along z \[N\].
     pub peak_force_estimate: f64,
     /// Peak |τ_i|, gravity included [N·m].
     pub peak_abs_tau: Vec<f64>,
@@ -76,9 +76,9 @@ pub struct RunSummary {
     pub impacts_missed: u32,
     /// Peak |τ_i| over the run [N·m].
     pub peak_abs_tau: Vec<f64>,
-    /// Peak contact force over the run [N].
+    /// Peak contact force over the run \[N\].
     pub peak_contact_force: f64,
-    /// RMS of the tool's distance from the planner's reference [m].
+    /// RMS of the tool's distance from the planner's reference \[m\].
     pub tracking_rms: f64,
     /// How often q* was reset to the measured q.
     pub resyncs: u64,

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Table {
-    /// Height of the surface [m]. Default 0.
+    /// Height of the surface \[m\]. Default 0.
     pub height: f64,
     /// Stiffness k [N/m^1.5]. Default 2e6 (a stiff tool on wood).
     pub stiffness: f64,
@@ -41,7 +41,7 @@ impl Default for Table {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimSettings {
-    /// Integration substep [s]. Default 1e-4.
+    /// Integration substep \[s\]. Default 1e-4.
     pub substep: f64,
     /// Apply the Gaz et al. joint friction (Panda only). Default false.
     pub friction: bool,
@@ -66,13 +66,13 @@ pub struct RigidSim {
     tool: usize,
     settings: SimSettings,
     friction: Option<GazFriction>,
-    /// Joint positions [rad].
+    /// Joint positions \[rad\].
     pub q: Vec<f64>,
     /// Joint velocities [rad/s].
     pub dq: Vec<f64>,
-    /// Simulated time [s].
+    /// Simulated time \[s\].
     pub t: f64,
-    /// Normal contact force of the last substep [N].
+    /// Normal contact force of the last substep \[N\].
     pub contact_force: f64,
     /// Largest contact force since the last [`RigidSim::take_peak_force`] [N].
     peak_force: f64,
@@ -118,7 +118,7 @@ impl RigidSim {
         &self.model
     }
 
-    /// Tool position [m].
+    /// Tool position \[m\].
     pub fn tool_position(&mut self) -> nalgebra::Vector3<f64> {
         // q is always finite here, so forward kinematics cannot fail.
         let _ = crate::algorithm::forward_kinematics(&self.model, &mut self.data, &self.q);
@@ -130,7 +130,7 @@ impl RigidSim {
         self.settings.table = table;
     }
 
-    /// The largest contact force since the last call, and resets it [N].
+    /// The largest contact force since the last call, and resets it \[N\].
     pub fn take_peak_force(&mut self) -> f64 {
         std::mem::take(&mut self.peak_force)
     }

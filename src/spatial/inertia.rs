@@ -6,9 +6,9 @@ use std::ops::{Add, AddAssign};
 /// centre of mass (Pinocchio's `Inertia(m, c, I_c)`; a URDF `<inertial>`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inertia {
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
-    /// Centre of mass in the body frame [m].
+    /// Centre of mass in the body frame \[m\].
     pub com: Vector3<f64>,
     /// Rotational inertia about the centre of mass, body-frame axes [kg·m²].
     pub inertia_com: Matrix3<f64>,
@@ -98,7 +98,7 @@ impl Add for Inertia {
 /// the world origin `I_O = I_c + m(|c|² E − c cᵀ)`.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct WorldInertia {
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub mass: f64,
     /// First moment of mass `m c` [kg·m].
     pub first_moment: Vector3<f64>,

@@ -6,7 +6,7 @@ use nalgebra::{DMatrix, DVector};
 /// Writes eq. 16 with weight β as one least-squares row at `row`: since
 /// `½ (Δt ∇wᵀ q̇ − w)² = ½ Δt² q̇ᵀ∇w∇wᵀq̇ − w Δt ∇wᵀq̇ + ½ w²`, eq. 16 is `½‖A q̇ − b‖²` with
 /// `A = √β Δt ∇wᵀ`, `b = √β w` up to a constant, which leaves the minimisers unchanged.
-/// `horizon` is the Δt of eq. 14 [s]. Allocation-free.
+/// `horizon` is the Δt of eq. 14 \[s\]. Allocation-free.
 pub fn write_impact_measure_rows(
     a: &mut DMatrix<f64>,
     b: &mut DVector<f64>,

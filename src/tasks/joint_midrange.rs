@@ -9,7 +9,7 @@ use nalgebra::{DMatrix, DVector};
 /// `q̄` is the middle of each joint's range and `s` its half-range, which makes the term
 /// dimensionless and equal to 1 at a limit (the paper's `q^max`, "the joint limit positions",
 /// taken relative to the middle). Joints without finite limits get zero rows. `horizon` is the Δt
-/// [s]. Allocation-free.
+/// \[s\]. Allocation-free.
 pub fn write_midrange_rows(
     a: &mut DMatrix<f64>,
     b: &mut DVector<f64>,

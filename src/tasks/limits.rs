@@ -9,10 +9,10 @@ use serde::{Deserialize, Serialize};
 pub struct VelocityBoundSettings {
     /// Fraction of the URDF velocity limits the controller may command, in (0, 1]. Default 0.5.
     pub velocity_scale: f64,
-    /// Time over which a joint may close the gap to its position limit [s] (the velocity damper
+    /// Time over which a joint may close the gap to its position limit \[s\] (the velocity damper
     /// `q̇ ≤ (q_max − q)/T`); ≥ the control period. Default 0.05 s.
     pub position_horizon: f64,
-    /// Margin kept from each position limit [rad]. Default 0.01 rad.
+    /// Margin kept from each position limit \[rad\]. Default 0.01 rad.
     pub position_margin: f64,
 }
 
@@ -29,7 +29,7 @@ impl Default for VelocityBoundSettings {
 /// Writes the velocity bounds for configuration `q`:
 /// `max(−v̄, (q_min + m − q)/T) ≤ q̇ ≤ min(v̄, (q_max − m − q)/T)`, each clamped into `[−v̄, v̄]`.
 /// Outside a limit the bound changes sign, so the joint is driven back at up to `v̄` instead of
-/// making the QP infeasible (Escande et al., the paper's ref. [14]); the bounds are never
+/// making the QP infeasible (Escande et al., the paper's ref. \[14\]); the bounds are never
 /// crossed (`lower ≤ upper` always). Allocation-free.
 pub fn velocity_bounds_into(
     model: &Model,

@@ -3,7 +3,7 @@
 //! row scaling), and the joint-velocity bounds every level obeys. Allocation-free.
 //!
 //! Level 1 is [`clik`] (eq. 4); level 2 is β · [`impact_measure`] (eq. 16) + α ·
-//! [`joint_midrange`] (eq. 17) + [`damping`]; [`impact_load`] replaces eq. 16 as an option that
+//! [`joint_midrange`] (eq. 17) + [`damping`]; [`mod@impact_load`] replaces eq. 16 as an option that
 //! knows the impact's direction (beyond the paper).
 
 pub mod clik;

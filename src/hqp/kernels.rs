@@ -187,6 +187,7 @@ impl Kernels {
     }
 
     /// `out (m × q) = a (m × k) · b (k × q)`, as [`super::linalg::matmul`]. Allocation-free.
+    #[inline]
     pub(crate) fn matmul(&self, a: ColMajor, b: ColMajor, out: ColMajorMut) {
         match self {
             Self::Faer(_) if a.rows * a.cols * b.cols >= FAER_MIN_PRODUCT => {
@@ -205,6 +206,7 @@ impl Kernels {
     /// leading diagonal entries of R with `|R_jj| > tol`, stopping at the first that is not;
     /// faer factors every column, today's kernel stops there, and nothing reads past the rank).
     /// Allocation-free.
+    #[inline]
     pub(crate) fn pivoted_qr(
         &mut self,
         a: ColMajorMut,
@@ -213,11 +215,24 @@ impl Kernels {
         norms: &mut [f64],
         tol: f64,
     ) -> usize {
+        match self {
+            Self::Faer(work) if faer_pivoted(a.rows, a.cols) && a.cols <= work.size => {
+                Self::faer_pivoted_qr(work, a, tau, perm, norms, tol)
+            }
+            _ => qr(a, tau, perm, norms, tol, true),
+        }
+    }
+
+    /// [`Kernels::pivoted_qr`] on faer.
+    fn faer_pivoted_qr(
+        work: &mut FaerWork,
+        a: ColMajorMut,
+        tau: &mut [f64],
+        perm: &mut [usize],
+        norms: &mut [f64],
+        tol: f64,
+    ) -> usize {
         let (m, q) = (a.rows, a.cols);
-        let work = match self {
-            Self::Faer(work) if faer_pivoted(m, q) && q <= work.size => work,
-            _ => return qr(a, tau, perm, norms, tol, true),
-        };
         // faer scales by the largest column norm: a zero (or subnormal) matrix has rank 0 by
         // either kernel, and today's says so without dividing by it.
         let largest = (0..q)

@@ -135,6 +135,15 @@ pub struct Parameters {
     payload_com: [f64; 3],
     urdf: String,
     tool_frame: String,
+    formulation: i32,
+    #[serde(with = "any_f64")]
+    time_constant: f64,
+    #[serde(with = "any_f64")]
+    velocity_budget: f64,
+    #[serde(with = "any_f64")]
+    acceleration: [f64; 7],
+    #[serde(with = "any_f64")]
+    jerk: [f64; 7],
 }
 
 /// The inputs.
@@ -469,6 +478,16 @@ impl ModelInstance {
             }
             Urdf => Slot::String(&mut p.urdf),
             ToolFrame => Slot::String(&mut p.tool_frame),
+            Formulation => Slot::Integer(&mut p.formulation),
+            TimeConstant => Slot::Real(&mut p.time_constant),
+            VelocityBudget => Slot::Real(&mut p.velocity_budget),
+            Acceleration1 | Acceleration2 | Acceleration3 | Acceleration4 | Acceleration5
+            | Acceleration6 | Acceleration7 => {
+                Slot::Real(&mut p.acceleration[vr.offset(Acceleration1)])
+            }
+            Jerk1 | Jerk2 | Jerk3 | Jerk4 | Jerk5 | Jerk6 | Jerk7 => {
+                Slot::Real(&mut p.jerk[vr.offset(Jerk1)])
+            }
         }
     }
 
@@ -995,6 +1014,19 @@ fn scenario_of(p: &Parameters, resources: Option<&Path>) -> Result<Scenario, Mod
             )))
         }
     };
+    s.preconfiguration.formulation = match p.formulation {
+        0 => preimpact::control::PreconfigurationFormulation::Newton,
+        1 => preimpact::control::PreconfigurationFormulation::Paper,
+        f => {
+            return Err(ModelError::Invalid(format!(
+                "preconfiguration.formulation: expected 0 (newton) or 1 (paper), received {f}"
+            )))
+        }
+    };
+    s.preconfiguration.time_constant = p.time_constant;
+    s.preconfiguration.velocity_budget = p.velocity_budget;
+    s.bounds.acceleration = Some(p.acceleration.to_vec());
+    s.bounds.jerk = Some(p.jerk.to_vec());
     s.material.restitution = p.restitution;
     s.material.effective_duration = p.effective_duration;
     s.material.mass_exponent = p.mass_exponent;

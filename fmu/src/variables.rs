@@ -8,6 +8,7 @@
 //!
 //! Value references are the row indices of [`VARIABLES`]: `VARIABLES[vr].vr as u32 == vr`.
 
+use preimpact::tasks::{PANDA_MAX_ACCELERATION, PANDA_MAX_JERK};
 use std::fmt::Write as _;
 
 /// Value references. `#[repr(u32)]`: the discriminant is the FMI value reference.
@@ -136,10 +137,27 @@ pub enum Vr {
     PayloadCom3,
     Urdf,
     ToolFrame,
+    Formulation,
+    TimeConstant,
+    VelocityBudget,
+    Acceleration1,
+    Acceleration2,
+    Acceleration3,
+    Acceleration4,
+    Acceleration5,
+    Acceleration6,
+    Acceleration7,
+    Jerk1,
+    Jerk2,
+    Jerk3,
+    Jerk4,
+    Jerk5,
+    Jerk6,
+    Jerk7,
 }
 
 /// Number of value references (`0..COUNT` are all valid).
-pub const COUNT: u32 = Vr::ToolFrame as u32 + 1;
+pub const COUNT: u32 = Vr::Jerk7 as u32 + 1;
 
 impl Vr {
     /// The value reference as FMI passes it, or `None` if no variable has it.
@@ -341,6 +359,8 @@ const fn parameter(
 
 const RAD: Option<&str> = Some("rad");
 const RAD_S: Option<&str> = Some("rad/s");
+const RAD_S2: Option<&str> = Some("rad/s2");
+const RAD_S3: Option<&str> = Some("rad/s3");
 const M: Option<&str> = Some("m");
 const NM: Option<&str> = Some("N.m");
 const N: Option<&str> = Some("N");
@@ -370,6 +390,26 @@ const fn stiffness(name: &'static str, vr: Vr, start: f64) -> Variable {
         Kind::Real(Some(start)),
         NM_RAD,
         "Joint stiffness K_p of eq. 5 when gains = 2",
+    )
+}
+
+const fn acceleration(name: &'static str, vr: Vr, start: f64) -> Variable {
+    parameter(
+        name,
+        vr,
+        Kind::Real(Some(start)),
+        RAD_S2,
+        "Limit of |d(dq_star)/dt| of this joint, a hard bound of the HQP (default libfranka's Panda limit; inf for none)",
+    )
+}
+
+const fn jerk(name: &'static str, vr: Vr, start: f64) -> Variable {
+    parameter(
+        name,
+        vr,
+        Kind::Real(Some(start)),
+        RAD_S3,
+        "Limit of the jerk of dq_star for this joint, a hard bound of the HQP that yields to the acceleration and position bounds (default libfranka's Panda limit; inf for none)",
     )
 }
 
@@ -844,6 +884,41 @@ pub const VARIABLES: &[Variable] = &[
         None,
         "The URDF frame that hits: the impact target is where this frame's origin touches the surface",
     ),
+    parameter(
+        "preconfiguration.formulation",
+        Vr::Formulation,
+        Kind::Integer(Some(0)),
+        None,
+        "How level 2 reaches the optimum of beta (eq. 16) + alpha (eq. 17): 0 a Newton step on their potential along its null-space gradient, closed with preconfiguration.time_constant under preconfiguration.velocity_budget (smooth, at rest at the optimum; beyond the paper); 1 eq. 16 and eq. 17 as written (w asked to double every second: the motion runs on the velocity bounds, then stops within a few periods)",
+    ),
+    parameter(
+        "preconfiguration.time_constant",
+        Vr::TimeConstant,
+        Kind::Real(Some(0.5)),
+        S,
+        "formulation 0: the time constant with which level 2 closes the last stretch to its optimum",
+    ),
+    parameter(
+        "preconfiguration.velocity_budget",
+        Vr::VelocityBudget,
+        Kind::Real(Some(0.25)),
+        None,
+        "formulation 0: the fraction (0..1] of its velocity bound the fastest joint may reach in the null-space motion",
+    ),
+    acceleration("bounds.acceleration[1]", Vr::Acceleration1, PANDA_MAX_ACCELERATION[0]),
+    acceleration("bounds.acceleration[2]", Vr::Acceleration2, PANDA_MAX_ACCELERATION[1]),
+    acceleration("bounds.acceleration[3]", Vr::Acceleration3, PANDA_MAX_ACCELERATION[2]),
+    acceleration("bounds.acceleration[4]", Vr::Acceleration4, PANDA_MAX_ACCELERATION[3]),
+    acceleration("bounds.acceleration[5]", Vr::Acceleration5, PANDA_MAX_ACCELERATION[4]),
+    acceleration("bounds.acceleration[6]", Vr::Acceleration6, PANDA_MAX_ACCELERATION[5]),
+    acceleration("bounds.acceleration[7]", Vr::Acceleration7, PANDA_MAX_ACCELERATION[6]),
+    jerk("bounds.jerk[1]", Vr::Jerk1, PANDA_MAX_JERK[0]),
+    jerk("bounds.jerk[2]", Vr::Jerk2, PANDA_MAX_JERK[1]),
+    jerk("bounds.jerk[3]", Vr::Jerk3, PANDA_MAX_JERK[2]),
+    jerk("bounds.jerk[4]", Vr::Jerk4, PANDA_MAX_JERK[3]),
+    jerk("bounds.jerk[5]", Vr::Jerk5, PANDA_MAX_JERK[4]),
+    jerk("bounds.jerk[6]", Vr::Jerk6, PANDA_MAX_JERK[5]),
+    jerk("bounds.jerk[7]", Vr::Jerk7, PANDA_MAX_JERK[6]),
 ];
 
 /// Outputs that are not a function of the inputs and the FMU state: the wall-clock
@@ -855,6 +930,8 @@ pub const NOT_REPRODUCIBLE: &[Vr] = &[Vr::ComputeTime];
 pub(crate) const UNITS: &[(&str, [i32; 4], &str)] = &[
     ("rad", [0, 0, 0, 1], "Angle"),
     ("rad/s", [0, 0, -1, 1], "AngularVelocity"),
+    ("rad/s2", [0, 0, -2, 1], "AngularAcceleration"),
+    ("rad/s3", [0, 0, -3, 1], "AngularJerk"),
     ("m/s", [0, 1, -1, 0], "Velocity"),
     ("N.m/rad", [1, 2, -2, -1], "RotationalStiffness"),
     ("N.m.s/rad", [1, 2, -1, -1], "RotationalDamping"),
@@ -977,6 +1054,23 @@ mod tests {
         assert_eq!(real(Vr::Friction), s.material.friction);
         assert_eq!(real(Vr::ObserverGain), s.observer.gain);
         assert_eq!(real(Vr::PreImpactHeight), s.planner.pre_impact_height);
+        assert_eq!(real(Vr::TimeConstant), s.preconfiguration.time_constant);
+        assert_eq!(real(Vr::VelocityBudget), s.preconfiguration.velocity_budget);
+        let table = |first: Vr| {
+            (0..7)
+                .map(|i| real(VARIABLES[first as usize + i].vr))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(Some(table(Vr::Acceleration1)), s.bounds.acceleration);
+        assert_eq!(Some(table(Vr::Jerk1)), s.bounds.jerk);
+        assert_eq!(
+            s.preconfiguration.formulation,
+            preimpact::control::PreconfigurationFormulation::Newton
+        );
+        assert!(matches!(
+            Vr::Formulation.variable().kind,
+            Kind::Integer(Some(0))
+        ));
         assert_eq!(
             real(Vr::ContactThreshold),
             s.planner.contact_force_threshold

@@ -2,7 +2,7 @@
 
 use super::args::{matrix_rows, parse_list, print_object};
 use clap::Args;
-use preimpact::control::{Controller, Scenario, Targets};
+use preimpact::control::{Controller, PreconfigurationFormulation, Scenario, Targets};
 use preimpact::sim::{closed_loop, SimSettings};
 use serde_json::json;
 use std::io::Write;
@@ -37,11 +37,13 @@ pub struct StepArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    motion: MotionArgs,
 }
 
 /// Runs `preimpact step`.
 pub fn run_step(a: StepArgs) -> Result<(), Box<dyn std::error::Error>> {
-    let scenario = Scenario::from_file(&a.scenario)?;
+    let scenario = a.motion.apply(Scenario::from_file(&a.scenario)?)?;
     let mut ctl = Controller::new(scenario)?;
     let n = ctl.model().nv;
     let q = parse_list("q", &a.q, n)?;
@@ -132,6 +134,60 @@ pub struct SimulateArgs {
     /// Print the summary as JSON.
     #[arg(long)]
     json: bool,
+    #[command(flatten)]
+    motion: MotionArgs,
+}
+
+/// The flags of `step` and `simulate` that override the scenario's level 2 and limits.
+#[derive(Args, Debug)]
+pub struct MotionArgs {
+    /// Level 2's formulation, overriding the scenario's `preconfiguration.formulation`:
+    /// `newton` (smooth, the default) or `paper` (eq. 16 as written).
+    #[arg(long)]
+    preconfiguration: Option<String>,
+    /// Joint acceleration limits of q̇* [rad/s²], comma-separated per joint, or `none`;
+    /// overrides the scenario's `bounds.acceleration` (default libfranka's Panda table).
+    #[arg(long)]
+    max_acceleration: Option<String>,
+    /// Joint jerk limits of q̇* [rad/s³], comma-separated per joint, or `none`; overrides the
+    /// scenario's `bounds.jerk` (default libfranka's Panda table).
+    #[arg(long)]
+    max_jerk: Option<String>,
+}
+
+impl MotionArgs {
+    /// `scenario` with the overrides given, checked again.
+    fn apply(&self, mut scenario: Scenario) -> Result<Scenario, Box<dyn std::error::Error>> {
+        if let Some(f) = &self.preconfiguration {
+            scenario.preconfiguration.formulation = match f.as_str() {
+                "newton" => PreconfigurationFormulation::Newton,
+                "paper" => PreconfigurationFormulation::Paper,
+                other => {
+                    return Err(format!(
+                        "--preconfiguration must be newton or paper, got {other:?}"
+                    )
+                    .into())
+                }
+            };
+        }
+        let joints = scenario.bounds.acceleration.as_ref().map_or(7, Vec::len);
+        if let Some(t) = &self.max_acceleration {
+            scenario.bounds.acceleration = limit_table("max-acceleration", t, joints)?;
+        }
+        if let Some(t) = &self.max_jerk {
+            scenario.bounds.jerk = limit_table("max-jerk", t, joints)?;
+        }
+        scenario.validate()?;
+        Ok(scenario)
+    }
+}
+
+/// A per-joint limit table from the command line: `none`, or `n` comma-separated values.
+fn limit_table(what: &str, text: &str, n: usize) -> Result<Option<Vec<f64>>, String> {
+    if text.trim() == "none" {
+        return Ok(None);
+    }
+    parse_list(what, text, n).map(Some)
 }
 
 /// A ready pose of the Panda with the tool pointing down, 0.2 m above the table at x ≈ 0.5 m.
@@ -142,7 +198,7 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
     if !(a.duration.is_finite() && a.duration > 0.0 && a.duration <= 3600.0) {
         return Err(format!("--duration must be in (0, 3600] s, got {}", a.duration).into());
     }
-    let scenario = Scenario::from_file(&a.scenario)?;
+    let scenario = a.motion.apply(Scenario::from_file(&a.scenario)?)?;
     let mut ctl = Controller::new(scenario)?;
     let n = ctl.model().nv;
     let q0 = match &a.q0 {
@@ -170,6 +226,8 @@ pub fn run_simulate(a: SimulateArgs) -> Result<(), Box<dyn std::error::Error>> {
                 .chain(["tool_z", "ref_z", "force", "phase", "beta", "w"].map(String::from))
                 .chain(["fhat_x", "fhat_y", "fhat_z"].map(String::from))
                 .chain((1..=n).map(|i| format!("tau_ext{i}")))
+                .chain((1..=n).map(|i| format!("dq_star{i}")))
+                .chain(["tool_error".to_owned()])
                 .collect();
             writeln!(f, "{}", head.join(","))?;
             Some(f)
@@ -226,5 +284,7 @@ fn csv_row(p: &closed_loop::Period) -> Vec<String> {
             .chain(p.external_torque)
             .map(|v| format!("{v:.5}")),
     );
+    row.extend(p.dq_star.iter().map(|v| format!("{v:.9e}")));
+    row.push(format!("{:.9e}", p.tool_error));
     row
 }

@@ -4,8 +4,8 @@
 
 use super::{
     contact_force_estimate, ClikErrorFrom, DampingDiscretization, ImpedanceGains,
-    ImplicitDampingWorkspace, MomentumObserver, ObserverState, PreconfigurationMeasure, Scenario,
-    TorqueLimiter,
+    ImplicitDampingWorkspace, MomentumObserver, ObserverState, PreconfigurationFormulation,
+    PreconfigurationMeasure, Scenario, TorqueLimiter,
 };
 use crate::algorithm::{compute_mass_and_gravity, frame_jacobian, frame_placement};
 use crate::hqp::{DenseHqp, HqpProblem, LevelStatus, WorkingSets};
@@ -15,13 +15,17 @@ use crate::impact::{
 };
 use crate::plan::{ImpactCounts, ImpactRequest, Phase, Planner, Reference, ToolState};
 use crate::spatial::Se3;
+use crate::tasks::newton_step::{
+    budget_speed, midrange_curvature, newton_speed, potential_gradient, project_onto_null_space,
+    write_velocity_rows,
+};
 use crate::tasks::{
-    impact_load, pose_error, velocity_bounds_into, write_clik_rows, write_damping_rows,
+    impact_load, motion_bounds_into, pose_error, write_clik_rows, write_damping_rows,
     write_impact_load_rows, write_impact_measure_rows, write_midrange_rows, ClikTerms,
-    ImpactLoadWorkspace,
+    ImpactLoadWorkspace, PreviousMotion,
 };
 use crate::{check, sample_models, Data, Error, Model, Payload};
-use nalgebra::{DMatrix, Matrix3, Matrix6xX, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6xX, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
 
 /// The runtime inputs besides the robot state: where and how hard to hit, and whether to
@@ -66,8 +70,17 @@ pub struct ControllerState {
     pub t: f64,
     /// The integrated reference q* \[rad\].
     pub q_star: Vec<f64>,
-    /// The last HQP solution q̇* [rad/s].
+    /// The last HQP solution q̇* [rad/s] (the centre of the next period's acceleration band;
+    /// the measured q̇ before the first step).
     pub dq_star: Vec<f64>,
+    /// The last q̈* = (q̇*ₖ − q̇*ₖ₋₁)/Δt [rad/s²] (the centre of the next period's jerk band);
+    /// empty (zero) in snapshots that predate it.
+    #[serde(default)]
+    pub ddq_star: Vec<f64>,
+    /// The velocity level 2 asked last period (`newton` formulation) [rad/s]: its change per
+    /// period is bounded; empty (zero) in snapshots that predate it.
+    #[serde(default)]
+    pub level2_request: Vec<f64>,
     /// The last torque command [N·m] (the rate limiter's anchor).
     pub tau: Vec<f64>,
     /// The β ramp of level 2.
@@ -175,9 +188,28 @@ pub struct Controller {
     zeros: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
+    newton: NewtonWorkspace,
     state: ControllerState,
     out: StepOutput,
 }
+
+/// The buffers of level 2's Newton step ([`mod@crate::tasks::newton_step`]): ∇Φ, its projection
+/// d, the request, and a second model workspace for the measure at the probe q* + ε d̂.
+struct NewtonWorkspace {
+    grad: DVector<f64>,
+    direction: DVector<f64>,
+    request: DVector<f64>,
+    probe_q: Vec<f64>,
+    probe_data: Data,
+    probe_measure: MeasureWorkspace,
+    probe_load: ImpactLoadWorkspace,
+    probe_jac: Matrix6xX<f64>,
+}
+
+/// The finite-difference step of the curvature probe along d̂ \[rad\]: the measure's gradient is
+/// exact, so the forward difference's error is ε times its third derivative (≪ 1 %), and its
+/// round-off ~1e-15/ε relative.
+const PROBE_STEP: f64 = 1e-4;
 
 /// The weight β of level 2's impact task over time: a smoothstep from `from` at `start` to
 /// `to`, so that switching the pre-configuration on or off makes no torque jump. Serialised as
@@ -242,7 +274,9 @@ impl Controller {
         if let Some(p) = &scenario.payload {
             data.set_payload(&model, mounted, Payload::from(p))?;
         }
+        let probe_data = data.clone();
         let gains = scenario.gains.gains(n)?;
+        scenario.bounds.validate(Some(n))?;
         let max = match &scenario.torque.max {
             Some(m) => {
                 check::size("torque.max", m.len(), n)?;
@@ -274,6 +308,8 @@ impl Controller {
             t: 0.0,
             q_star: vec![0.0; n],
             dq_star: vec![0.0; n],
+            ddq_star: vec![0.0; n],
+            level2_request: vec![0.0; n],
             tau: vec![0.0; n],
             beta_ramp: BetaRamp::default(),
             last_request: 0,
@@ -321,6 +357,16 @@ impl Controller {
             zeros: vec![0.0; n],
             lower: vec![0.0; n],
             upper: vec![0.0; n],
+            newton: NewtonWorkspace {
+                grad: DVector::zeros(n),
+                direction: DVector::zeros(n),
+                request: DVector::zeros(n),
+                probe_q: vec![0.0; n],
+                probe_data,
+                probe_measure: MeasureWorkspace::new(&model),
+                probe_load: ImpactLoadWorkspace::new(&model),
+                probe_jac: Matrix6xX::zeros(n),
+            },
             scenario,
             model,
             data,
@@ -384,6 +430,14 @@ impl Controller {
         ] {
             check::joint_vector(what, v, n)?;
         }
+        for (what, v) in [
+            ("ddq_star", &state.ddq_star),
+            ("level2_request", &state.level2_request),
+        ] {
+            if !v.is_empty() {
+                check::joint_vector(what, v, n)?;
+            }
+        }
         // The rate limiter's anchor must be a torque the limiter could have produced.
         if let Some(i) = (0..n).find(|&i| state.tau[i].abs() > self.limiter.max[i]) {
             return Err(Error::InvalidProblem(format!(
@@ -443,6 +497,11 @@ impl Controller {
                 .map_err(|e| Error::InvalidProblem(format!("snapshot: {e}")))?;
         }
         self.state = state.clone();
+        for v in [&mut self.state.ddq_star, &mut self.state.level2_request] {
+            if v.is_empty() {
+                *v = vec![0.0; n];
+            }
+        }
         if cold {
             self.state.hqp_working_sets = WorkingSets::new(&structure);
         }
@@ -531,7 +590,7 @@ impl Controller {
     ) -> Result<&StepOutput, Error> {
         self.check_inputs(t, q, dq, targets)?;
         let measured = self.measure(q, dq)?;
-        let first = self.start(t, q, &measured);
+        let first = self.start(t, q, dq, &measured);
         let resynced = self.resync(t, q);
         self.requests(t, targets)?;
         let beta = self.beta(t, targets, first);
@@ -619,15 +678,17 @@ impl Controller {
         })
     }
 
-    /// The first step starts q* at the measured q, τ at g(q) and the planner at the tool's
-    /// pose. Returns whether this is the first step.
-    fn start(&mut self, t: f64, q: &[f64], measured: &Measured) -> bool {
+    /// The first step starts q* at the measured q, q̇* at the measured q̇ (the first
+    /// acceleration band is centred there, so q̇* does not jump), τ at g(q) and the planner at the
+    /// tool's pose. Returns whether this is the first step.
+    fn start(&mut self, t: f64, q: &[f64], dq: &[f64], measured: &Measured) -> bool {
         let st = &mut self.state;
         let first = !st.initialized;
         if first {
             st.initialized = true;
             st.q_star.copy_from_slice(q);
-            st.dq_star.fill(0.0);
+            st.dq_star.copy_from_slice(dq);
+            st.ddq_star.fill(0.0);
             for i in 0..self.model.nv {
                 st.tau[i] = self.g[i].clamp(-self.limiter.max[i], self.limiter.max[i]);
             }
@@ -807,8 +868,9 @@ impl Controller {
         };
         write_clik_rows(&mut l1.a, &mut l1.b, 0, &clik, 1.0);
         l1.linear.fill(0.0);
-        // Level 2.
-        match pc.measure {
+        // Level 2: the measure (normalised, with the sign that makes Φ's maximum its goal), then
+        // the paper's rows or the Newton step on the same optimum.
+        let (value, grad, sign, scale) = match pc.measure {
             PreconfigurationMeasure::Walker => {
                 // With normalisation the row is eq. 16 for w/w_ref: w and ∇w scale by 1/w_ref.
                 let scale = if pc.normalize_measure && st.w_ref > 0.0 {
@@ -816,27 +878,10 @@ impl Controller {
                 } else {
                     1.0
                 };
-                write_impact_measure_rows(
-                    &mut l2.a,
-                    &mut l2.b,
-                    0,
-                    self.measure.w * scale,
-                    &self.measure.grad,
-                    pc.horizon * scale,
-                    beta,
-                );
+                (self.measure.w, &self.measure.grad, 1.0, scale)
             }
             PreconfigurationMeasure::ImpactLoad => {
-                // ℓ along the normal of the impact under way (or pending, or the inputs').
-                let given = Vector3::from(targets.impact_normal);
-                let normal =
-                    planner_mut(&mut st.planner)?
-                        .normal()
-                        .unwrap_or(if given.norm() > 1e-9 {
-                            given.normalize()
-                        } else {
-                            Vector3::z()
-                        });
+                let normal = impact_normal(&mut st.planner, targets)?;
                 impact_load(
                     &self.model,
                     &self.data,
@@ -854,27 +899,114 @@ impl Controller {
                 } else {
                     1.0
                 };
-                write_impact_load_rows(
-                    &mut l2.a, &mut l2.b, 0, &self.load, pc.horizon, scale, beta,
+                (self.load.value, &self.load.grad, -1.0, scale)
+            }
+        };
+        match pc.formulation {
+            PreconfigurationFormulation::Paper => {
+                match pc.measure {
+                    PreconfigurationMeasure::Walker => write_impact_measure_rows(
+                        &mut l2.a,
+                        &mut l2.b,
+                        0,
+                        value * scale,
+                        grad,
+                        pc.horizon * scale,
+                        beta,
+                    ),
+                    PreconfigurationMeasure::ImpactLoad => write_impact_load_rows(
+                        &mut l2.a, &mut l2.b, 0, &self.load, pc.horizon, scale, beta,
+                    ),
+                }
+                write_midrange_rows(
+                    &mut l2.a,
+                    &mut l2.b,
+                    1,
+                    &self.model,
+                    &st.q_star,
+                    pc.horizon,
+                    pc.alpha,
                 );
+                st.level2_request.fill(0.0);
+            }
+            PreconfigurationFormulation::Newton => {
+                let coefficient = sign * beta * value * scale * scale;
+                let nw = &mut self.newton;
+                potential_gradient(
+                    &self.model,
+                    &st.q_star,
+                    coefficient,
+                    grad,
+                    pc.alpha,
+                    &mut nw.grad,
+                );
+                project_onto_null_space(&self.measure.jacobian, &nw.grad, &mut nw.direction);
+                let norm = nw.direction.norm();
+                nw.request.fill(0.0);
+                if norm > 1e-12 * (1.0 + nw.grad.norm()) && norm.is_finite() {
+                    nw.direction /= norm;
+                    // ∇Φᵀd̂ = ‖P∇Φ‖ for d̂ in the null space; taken as ‖d‖, not as the product,
+                    // whose round-off in the row space (|∇Φ| ≫ |d| near the optimum) would
+                    // not vanish with d.
+                    let slope = norm;
+                    let mut curvature = midrange_curvature(&self.model, &nw.direction, pc.alpha);
+                    if coefficient != 0.0 {
+                        curvature += sign
+                            * beta
+                            * scale
+                            * scale
+                            * probe_curvature(
+                                &self.model,
+                                self.tool,
+                                &st.q_star,
+                                (value, grad),
+                                nw,
+                                pc.measure,
+                                &self.limiter.max,
+                                &impact_normal(&mut st.planner, targets)?,
+                            )?;
+                    }
+                    let budget = budget_speed(
+                        &self.model,
+                        &nw.direction,
+                        sc.bounds.velocity_scale,
+                        pc.velocity_budget,
+                    );
+                    let speed = newton_speed(slope, curvature, budget, pc.time_constant);
+                    nw.request.axpy(speed, &nw.direction, 0.0);
+                }
+                // The request's own acceleration is bounded by the deceleration its exponential
+                // approach asks (budget · v̄ / T per joint), so that switching it on (the first
+                // step, t_m) ramps instead of stepping: a step would be taken at the hard
+                // acceleration limits, an inertial torque of M ā.
+                for (i, j) in self.model.joints.iter().enumerate() {
+                    let rate = pc.velocity_budget * sc.bounds.velocity_scale * j.limits.velocity
+                        / pc.time_constant;
+                    let step = rate * sc.control_period;
+                    let last = st.level2_request[i];
+                    let next = last + (nw.request[i] - last).clamp(-step, step);
+                    st.level2_request[i] = next;
+                    nw.request[i] = next;
+                }
+                for c in 0..n {
+                    l2.a[(0, c)] = 0.0;
+                }
+                l2.b[0] = 0.0;
+                write_velocity_rows(&mut l2.a, &mut l2.b, 1, &nw.request);
             }
         }
-        write_midrange_rows(
-            &mut l2.a,
-            &mut l2.b,
-            1,
-            &self.model,
-            &st.q_star,
-            pc.horizon,
-            pc.alpha,
-        );
         write_damping_rows(&mut l2.a, &mut l2.b, 1 + n, n, sc.damping);
         l2.linear.fill(0.0);
-        // Constraints.
-        velocity_bounds_into(
+        // Constraints: position, velocity, acceleration and jerk bounds around the last q̇*, q̈*.
+        motion_bounds_into(
             &self.model,
             &sc.bounds,
             &st.q_star,
+            &PreviousMotion {
+                velocity: &st.dq_star,
+                acceleration: &st.ddq_star,
+                period: sc.control_period,
+            },
             &mut self.lower,
             &mut self.upper,
         );
@@ -892,28 +1024,41 @@ impl Controller {
         Ok(())
     }
 
-    /// Solve: q̇* from the HQP (eq. 1) with every level's status, and its integral q*.
+    /// Solve: q̇* from the HQP (eq. 1) with every level's status, q̈*, and the integral q*. A
+    /// solver failure (non-finite rows) brakes instead of jumping: q̇* is the point of the bounds
+    /// nearest rest (within one period's acceleration of the last q̇*).
     fn solve(&mut self) {
         let n = self.model.nv;
         let st = &mut self.state;
         let d = &mut self.out.diagnostics;
+        let dt = self.scenario.control_period;
+        let brake = |i: usize| 0.0f64.clamp(self.lower[i], self.upper[i]);
+        let previous = &mut self.newton.probe_q;
+        previous.copy_from_slice(&st.dq_star);
         match self.hqp.solve_from(&self.problem, &mut st.hqp_working_sets) {
             Ok(sol) => {
                 for i in 0..n {
+                    // Within the bounds exactly (the solver meets them to its tolerance).
                     let v = sol.chi[i];
-                    st.dq_star[i] = if v.is_finite() { v } else { 0.0 };
+                    st.dq_star[i] = if v.is_finite() {
+                        v.clamp(self.lower[i], self.upper[i])
+                    } else {
+                        brake(i)
+                    };
                 }
                 // Every level's status, every period (eq. 1 may relax a level's constraints).
                 d.hqp_status.copy_from_slice(&sol.status);
             }
             Err(_) => {
-                // The model produced data the solver refuses (non-finite rows): hold q*.
-                st.dq_star.fill(0.0);
+                // The model produced data the solver refuses (non-finite rows): brake.
+                for i in 0..n {
+                    st.dq_star[i] = brake(i);
+                }
                 d.hqp_status.fill(LevelStatus::NumericalError);
             }
         }
-        let dt = self.scenario.control_period;
         for i in 0..n {
+            st.ddq_star[i] = (st.dq_star[i] - previous[i]) / dt;
             st.q_star[i] += dt * st.dq_star[i];
         }
     }
@@ -1027,4 +1172,69 @@ fn contact_frame(model: &mut Model, mounted: usize, offset: [f64; 3]) -> Result<
 
 fn planner_counts(p: &Option<Planner>) -> ImpactCounts {
     p.as_ref().map_or(ImpactCounts::default(), Planner::counts)
+}
+
+/// The outward normal of the impact under way (or pending, or the inputs'; +z without one): the
+/// direction the impact load ℓ is taken along.
+fn impact_normal(planner: &mut Option<Planner>, targets: &Targets) -> Result<Vector3<f64>, Error> {
+    let given = Vector3::from(targets.impact_normal);
+    Ok(planner_mut(planner)?
+        .normal()
+        .unwrap_or(if given.norm() > 1e-9 {
+            given.normalize()
+        } else {
+            Vector3::z()
+        }))
+}
+
+/// `d̂ᵀ∇²(½ m²) d̂` (unscaled) for the measure m with value and exact gradient `at` q: one forward
+/// difference of `m ∇m` along `nw.direction`, with the measure evaluated at q + ε d̂ in the
+/// probe workspace (the controller's own model data stays at q*). A singular probe pose gives 0
+/// (no curvature information: level 2 then asks its budget). Allocation-free.
+#[allow(clippy::too_many_arguments)]
+fn probe_curvature(
+    model: &Model,
+    tool: usize,
+    q: &[f64],
+    at: (f64, &DVector<f64>),
+    nw: &mut NewtonWorkspace,
+    measure: PreconfigurationMeasure,
+    limits: &[f64],
+    normal: &Vector3<f64>,
+) -> Result<f64, Error> {
+    for (i, p) in nw.probe_q.iter_mut().enumerate() {
+        *p = q[i] + PROBE_STEP * nw.direction[i];
+    }
+    compute_mass_and_gravity(model, &mut nw.probe_data, &nw.probe_q)?;
+    let (value, grad) = match measure {
+        PreconfigurationMeasure::Walker => {
+            let status = impact_measure(model, &nw.probe_data, &mut nw.probe_measure, tool)?;
+            if status != MeasureStatus::Ok {
+                return Ok(0.0);
+            }
+            (nw.probe_measure.w, &nw.probe_measure.grad)
+        }
+        PreconfigurationMeasure::ImpactLoad => {
+            frame_jacobian(model, &nw.probe_data, tool, &mut nw.probe_jac)?;
+            impact_load(
+                model,
+                &nw.probe_data,
+                &nw.probe_jac,
+                tool,
+                normal,
+                limits,
+                &mut nw.probe_load,
+            )?;
+            (nw.probe_load.value, &nw.probe_load.grad)
+        }
+    };
+    let (v0, g0) = at;
+    let change: f64 = (0..q.len())
+        .map(|i| (value * grad[i] - v0 * g0[i]) * nw.direction[i])
+        .sum();
+    Ok(if change.is_finite() {
+        change / PROBE_STEP
+    } else {
+        0.0
+    })
 }

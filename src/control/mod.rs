@@ -13,6 +13,7 @@ pub use impedance::{
 };
 pub use observer::{contact_force_estimate, MomentumObserver, ObserverSettings, ObserverState};
 pub use scenario::{
-    CartesianLimits, ClikErrorFrom, ClikSettings, GainPreset, PayloadSpec, PreconfigurationMeasure,
-    PreconfigurationSettings, Scenario, ScheduledImpact, TorqueSettings,
+    CartesianLimits, ClikErrorFrom, ClikSettings, GainPreset, PayloadSpec,
+    PreconfigurationFormulation, PreconfigurationMeasure, PreconfigurationSettings, Scenario,
+    ScheduledImpact, TorqueSettings,
 };

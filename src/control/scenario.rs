@@ -201,10 +201,11 @@ pub struct PreconfigurationSettings {
     pub active: bool,
     /// Time at which it switches on, if any (the paper's t_m). Default none.
     pub activate_at: Option<f64>,
-    /// The Δt of eq. 14–17: how far ahead the linearised w and q are evaluated \[s\]. The paper's
-    /// literal choice is the control period, which makes both tasks ask for q̇ of order
-    /// 1/Δt so that level 2 always saturates the velocity bounds (bang-bang null-space motion);
-    /// the default 1 s asks for about one mid-range-error per second instead.
+    /// `paper` only: the Δt of eq. 14–17, how far ahead the linearised w and q are evaluated
+    /// \[s\]. The paper's literal choice is the control period, which makes both tasks ask for q̇
+    /// of order 1/Δt so that level 2 always saturates the velocity bounds (bang-bang null-space
+    /// motion); the default 1 s asks for about one mid-range-error per second instead (eq. 16
+    /// still runs on the bounds: [`PreconfigurationFormulation::Paper`]).
     pub horizon: f64,
     /// Divide w and ∇w by w when the pre-configuration switches on (or at the first step), so
     /// that β weighs a dimensionless, relative improvement (w of the Panda is ~1e-3 in SI units,
@@ -214,6 +215,31 @@ pub struct PreconfigurationSettings {
     pub normalize_measure: bool,
     /// Which measure level 2 improves with weight β. Default `walker` (the paper's eq. 16).
     pub measure: PreconfigurationMeasure,
+    /// How level 2 moves towards its optimum. Default `newton` ([`PreconfigurationFormulation`]).
+    pub formulation: PreconfigurationFormulation,
+    /// `newton` only: the time constant T with which level 2 closes the last stretch to its
+    /// optimum \[s\]: the request is the Newton step over T, so the approach is exponential and
+    /// decelerates at about `velocity_budget`·v̄/T. Default 0.5.
+    pub time_constant: f64,
+    /// `newton` only: the fraction of its velocity bound (`bounds.velocity_scale` × the URDF
+    /// limit) that the fastest joint may reach in the null-space motion, in (0, 1]. Default 0.25.
+    pub velocity_budget: f64,
+}
+
+/// How level 2 reaches the optimum of β · eq. 16 + α · eq. 17 (both have the same optimum:
+/// [`mod@crate::tasks::newton_step`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PreconfigurationFormulation {
+    /// A Newton step on the level-2 potential along its projected gradient, closed with
+    /// `time_constant` under `velocity_budget` ([`mod@crate::tasks::newton_step`]): smooth, and
+    /// at rest at the optimum. Beyond the paper.
+    Newton,
+    /// Eq. 16 and eq. 17 as the paper writes them, with `horizon` as their Δt: eq. 16 asks w to
+    /// double every `horizon`, so the null-space motion runs on the velocity bounds until the
+    /// gradient turns, then stops within a few periods (only the acceleration and jerk bounds
+    /// shape that stop).
+    Paper,
 }
 
 /// The measure of level 2's pre-configuration task.
@@ -238,6 +264,9 @@ impl Default for PreconfigurationSettings {
             horizon: 1.0,
             normalize_measure: true,
             measure: PreconfigurationMeasure::Walker,
+            formulation: PreconfigurationFormulation::Newton,
+            time_constant: 0.5,
+            velocity_budget: 0.25,
         }
     }
 }
@@ -340,8 +369,14 @@ impl Scenario {
                 self.preconfiguration.ramp_time,
             ),
             ("preconfiguration.horizon", self.preconfiguration.horizon),
-            ("bounds.velocity_scale", self.bounds.velocity_scale),
-            ("bounds.position_horizon", self.bounds.position_horizon),
+            (
+                "preconfiguration.time_constant",
+                self.preconfiguration.time_constant,
+            ),
+            (
+                "preconfiguration.velocity_budget",
+                self.preconfiguration.velocity_budget,
+            ),
             ("torque.rate_limit", self.torque.rate_limit),
             ("max_tracking_error", self.max_tracking_error),
         ];
@@ -352,13 +387,18 @@ impl Scenario {
             ("preconfiguration.alpha", self.preconfiguration.alpha),
             ("preconfiguration.beta", self.preconfiguration.beta),
             ("damping", self.damping),
-            ("bounds.position_margin", self.bounds.position_margin),
         ];
         for (what, v) in non_negative {
             check::non_negative(what, v)?;
         }
-        let scale = self.bounds.velocity_scale;
-        check::within("bounds.velocity_scale", scale, scale <= 1.0, "≤ 1")?;
+        self.bounds.validate(None)?;
+        let budget = self.preconfiguration.velocity_budget;
+        check::within(
+            "preconfiguration.velocity_budget",
+            budget,
+            budget <= 1.0,
+            "≤ 1",
+        )?;
         for &g in &self.clik.gains {
             check::non_negative("clik.gains", g)?;
         }

@@ -48,6 +48,10 @@ pub struct Period<'a> {
     pub contact_force_estimate: [f64; 3],
     /// The observer's external joint torques [N·m].
     pub external_torque: &'a [f64],
+    /// The HQP's q̇* of the period [rad/s].
+    pub dq_star: &'a [f64],
+    /// Distance of the measured tool position from the planner's reference \[m\].
+    pub tool_error: f64,
 }
 
 /// The peaks of one impact over [`IMPACT_WINDOW`] from its first contact force.
@@ -123,6 +127,7 @@ pub fn run<E: From<Error>>(
             d.tool_position[2],
         );
         let (fhat, tau_ext) = (d.contact_force, d.external_torque.clone());
+        let dq_star = d.dq_star.clone();
         sim.advance(&tau, dt)?;
         let force = sim.take_peak_force();
         peak_force = peak_force.max(force);
@@ -157,6 +162,8 @@ pub fn run<E: From<Error>>(
             w,
             contact_force_estimate: fhat,
             external_torque: &tau_ext,
+            dq_star: &dq_star,
+            tool_error: err.sqrt(),
         })?;
     }
     let counts = ctl.output().diagnostics.impacts;

@@ -36,6 +36,35 @@ SUMMARY_KEYS = {
     "restitution_identified",
     "map",
     "phases",
+    "limits",
+    "checks",
+}
+CHECK_KEYS = {
+    "acceleration_within_limits",
+    "jerk_within_limits",
+    "torque_rate_within_limit",
+    "tool_deviation_within_0p5mm",
+    "whole_phase_tau2_lower_with",
+    "quasi_static_all_joints",
+    "force_errors_within_3pct",
+    "impact_window_tau2_reduction",
+    "impact_window_tau2_reduction_at_least_24pct",
+}
+TRANSITION_KEYS = {
+    "start_s",
+    "end_s",
+    "duration_s",
+    "settle_s",
+    "max_tool_deviation_m",
+    "max_tool_vz_mps",
+    "acceleration_ratio",
+    "jerk_ratio",
+    "peak_abs_tau",
+    "hold_before",
+    "hold_after",
+    "quasi_static_bound",
+    "quasi_static",
+    "joint_moving_most",
 }
 MAP_KEYS = {"effective_duration", "mass_exponent", "speed_exponent", "reference_mass", "reference_speed"}
 
@@ -73,6 +102,14 @@ def test_short_experiment_through_the_whole_pipeline(tmp_path: Path) -> None:
     assert set(phases) == {"without", "with"}, phases.keys()
     for name, phase in phases.items():
         assert len(phase["peak_abs_tau"]) == 7
+        # The whole phase holds its impact windows (t_m falls after the first impact's retreat).
+        whole, window = phase["peak_abs_tau_phase"], phase["peak_abs_tau"]
+        assert all(a >= b for a, b in zip(whole, window, strict=True)), f"{name}: {whole} vs {window}"
+        assert len(phase["max_torque_rate"]["per_joint"]) == 7 and phase["max_torque_rate"]["max"] > 0.0
+        motion = phase["motion"]
+        assert motion["periods"] > motion["excluded_periods"] > 0, motion  # each phase has a contact
+        for key in ("acceleration_ratio", "jerk_ratio"):
+            assert all(0.0 <= a <= b for a, b in zip(motion[key], motion[key + "_all"], strict=True)), motion
         assert phase["ee_z_rms_error_m"] >= 0.0
         assert len(phase["impacts"]) == 1, f"{name}: {phase['impacts']}"
         for impact in phase["impacts"]:
@@ -80,12 +117,23 @@ def test_short_experiment_through_the_whole_pipeline(tmp_path: Path) -> None:
             assert len(impact["tau_impact_peak"]) == 7
             desired, peak = impact["desired_force_N"], impact["peak_force_N"]
             assert abs(peak - desired) <= 0.1 * desired, f"{name}: {peak:.2f} N for {desired} N"
+    transition = phases["with"]["transition"]
+    assert transition is not None and TRANSITION_KEYS <= transition.keys(), transition
+    assert transition["start_s"] == summary["t_m_s"] < transition["end_s"] < phases["with"]["impacts"][0]["t_s"]
+    assert 1 <= transition["joint_moving_most"] <= 7
+    assert len(summary["limits"]["motion"]["acceleration"]) == 7 and len(summary["limits"]["motion"]["jerk"]) == 7
+    checks = summary["checks"]
+    assert CHECK_KEYS <= checks.keys(), checks.keys()
+    for name, check in checks.items():
+        assert check["value"] is not None, f"{name}: {check}"  # both phases and a transition: every check decided
+        assert name == "impact_window_tau2_reduction" or isinstance(check["ok"], bool), f"{name}: {check}"
     w = [phases[p]["impacts"][0]["w_at_contact"] for p in ("without", "with")]
     assert w[1] > w[0], f"w at contact {w[0]} without, {w[1]} with pre-configuration"
     commands = summary["commands"]
     assert commands["missed"] == 0 and commands["applied"] == commands["steps"] > 0, commands
     md = (out / "summary.md").read_text()
     assert "29.05" in md and "What agrees, what differs" in md
+    assert "peak abs τ2 over the whole phase" in md and "## The reconfiguration after t_m" in md and "## Checks" in md
     assert f"{commands['steps']} control periods, {commands['steps']} of the FMU's commands applied, 0 missed" in md
     png = (out / "figure.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 20_000

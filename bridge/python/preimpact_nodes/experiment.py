@@ -17,7 +17,10 @@
    through the 1 s ramp) and phase "with"; in each phase three sequences of three impacts along −z at 20, 25
    and 30 N, 3 s apart (the paper's schedule), with the identified e and map as FMU parameters;
 3. **analysis** of the physics log and the FMU's recorded outputs → `results/<experiment>/summary.json`,
-   `summary.md` (side by side with the paper) and `figure.png` (Fig. 4/5's rows and w(t)).
+   `summary.md` (side by side with the paper) and `figure.png` (Fig. 4/5's rows and w(t)): per phase the peak
+   torques over the impact windows and over the whole phase, the largest torque rate, the reference q̇*'s
+   acceleration and jerk against the FMU's own limits (`bounds.acceleration[i]`, `bounds.jerk[i]`); the
+   reconfiguration after t_m up to the next approach (`transition`); and `checks` computed from these numbers.
 
 Before the experiments, `run` also tries the paper's gains (K_qp = 10 I, K_qd = 2 I) on one impact sequence
 (`results/gains_check/`): in simulation they do not track the approach (see its summary), so the experiments
@@ -45,6 +48,7 @@ import os
 import subprocess
 import sys
 import time
+import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -100,6 +104,26 @@ SEQUENCE_SPACING_S: Final = 16.0  # a 3 s move and three impacts ~3.7 s apart
 # The largest normal effective mass along z at these postures (n̂ᵀΩ⁻¹n̂ of the sticking impact: 6.9–11.5 kg), so that
 # the calibration's spacing leaves every approach time enough (a lighter guess cut experiment 2's last impact off).
 SPACING_M_EFF_KG: Final = 12.0
+# The whole-run motion figures (`analyse`). libfranka's torque rate limit (`rate_limiting.h`, kMaxTorqueRate), which
+# the FMU's rate limit defaults to (src/control/scenario.rs, TorqueSettings); no FMU parameter exposes it. The joint
+# acceleration and jerk limits are the FMU's `bounds.acceleration[i]`, `bounds.jerk[i]` (`motion_limits`).
+TORQUE_RATE_LIMIT: Final = 1000.0  # N·m/s
+# Relative slack of the limit checks. `--record` prints every float as its shortest round-trip decimal
+# (bridge/src/record.rs, `write_float`) and t as t_ns / 1e9 correctly rounded, so the record adds no error of its own:
+# what remains is the f64 rounding of the differences (diff(t) at t ~ 100 s is off by ~1e-14 s, ~1e-11 relative to
+# a 1 ms period; a difference of q̇* ~ 1 rad/s by ~2e-16 rad/s, ~2e-10 rad/s³ after two divisions by Δt) and the
+# controller's own Δt (its control period, not diff(t)). A controller that rides a bound exactly reads 1 ± ~1e-10
+# here; 1e-6 leaves four orders of margin above that and still flags any real excess.
+LIMIT_TOLERANCE: Final = 1e-6
+CONTACT_MARGIN_PERIODS: Final = 3  # q̈*, q⃛* leave out the periods within this many of a contact (planner switches)
+HOLD_S: Final = 0.1  # the transition's hold torques: mean |τ| over this long before t_m and before its end
+QUASI_STATIC_FACTOR: Final = 1.1  # a quasi-static transition: peak |τ| ≤ factor × max(hold before, after) + margin
+QUASI_STATIC_MARGIN_NM: Final = 2.0
+SETTLE_FRACTION: Final = 0.01  # w settled: within 1 % of its value at the transition's end, to the end
+APPROACH_PHASE: Final = 3  # the FMU's `phase` output (fmu/src/variables.rs): 3 approach
+TOOL_DEVIATION_LIMIT_M: Final = 5e-4  # the checks: the tool within 0.5 mm of its reference through the transition
+FORCE_ERROR_LIMIT: Final = 0.03  # ... every impact's peak force within 3 % of the request
+TAU2_REDUCTION_MIN: Final = 0.24  # ... the impact-window τ2 reduction about the paper's, 1 − 22.09 / 29.05 ≈ 0.240
 
 
 @dataclass(frozen=True)
@@ -463,12 +487,160 @@ def phase_of(t: float, t_m: float | None) -> str:
     return "without" if t_m is None or t < t_m else "with"
 
 
-def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float]) -> dict[str, Any]:
-    """Per phase: peak |τ| over the impact windows, the impacts, the tool's z tracking."""
+@dataclass
+class Motion:
+    """What the record says of the reference's motion, per row k (one control period): q̈*ₖ = (q̇*ₖ − q̇*ₖ₋₁)/Δtₖ,
+    q⃛*ₖ = (q̈*ₖ − q̈*ₖ₋₁)/Δtₖ (the HQP's acceleration and jerk bands, src/tasks/limits.rs), |τₖ − τₖ₋₁|/Δtₖ, with
+    Δtₖ = tₖ − tₖ₋₁ from the record's t; NaN where a row has no predecessor. `near_contact`: the rows within
+    `CONTACT_MARGIN_PERIODS` periods of a contact, [t_on − 3Δt, t_off + 3Δt], where the planner switches phase and
+    the contact jolts the state."""
+
+    acceleration: Array  # (rows, joints) rad/s²
+    jerk: Array  # rad/s³
+    torque_rate: Array  # N·m/s
+    near_contact: NDArray[np.bool_]
+
+
+def motion_of(record: dict[str, Array], contacts: Sequence[Contact]) -> Motion:
+    t = record["t"]
+    dt = np.diff(t)
+    if (dt <= 0).any():
+        k = int(np.argmax(dt <= 0)) + 1
+        raise ExperimentError(f"the record's t does not increase at row {k} (t = {t[k]})")
+    dq = np.stack([record[f"dq_star[{i}]"] for i in range(1, JOINTS + 1)], axis=1)
+    tau = np.stack([record[f"tau[{i}]"] for i in range(1, JOINTS + 1)], axis=1)
+    acc = np.full_like(dq, np.nan)
+    acc[1:] = np.diff(dq, axis=0) / dt[:, None]
+    jerk = np.full_like(dq, np.nan)
+    jerk[2:] = np.diff(acc[1:], axis=0) / dt[1:, None]
+    rate = np.full_like(tau, np.nan)
+    rate[1:] = np.abs(np.diff(tau, axis=0)) / dt[:, None]
+    period = float(np.median(dt)) if len(dt) else DT
+    margin = CONTACT_MARGIN_PERIODS * period
+    near = np.zeros(len(t), dtype=bool)
+    for c in contacts:
+        near |= (t >= c.t_on - margin) & (t <= c.t_off + margin)
+    return Motion(acc, jerk, rate, near)
+
+
+def _max_abs(x: Array, rows: NDArray[np.bool_]) -> list[float]:
+    """Per column, max |x| over `rows` where x is defined (NaN when none is)."""
+    sel = np.abs(x[rows])
+    sel = sel[np.isfinite(sel).all(axis=1)]
+    return (sel.max(axis=0) if len(sel) else np.full(x.shape[1], np.nan)).tolist()
+
+
+def _ratios(peaks: Sequence[float], limits: Sequence[float]) -> list[float]:
+    return [p / lim if math.isfinite(lim) else 0.0 for p, lim in zip(peaks, limits, strict=True)]
+
+
+def _largest(x: Sequence[float]) -> float:
+    finite_ = [v for v in x if math.isfinite(v)]
+    return max(finite_) if finite_ else math.nan
+
+
+def motion_figures(m: Motion, rows: NDArray[np.bool_], limits: MotionLimits) -> dict[str, Any]:
+    """Max |q̈*|, |q⃛*| per joint over `rows` and relative to the limits, leaving out the rows near contacts, and the
+    same over all of `rows` (`*_all`); `excluded_periods` counts the rows left out."""
+    kept = rows & ~m.near_contact
+    out: dict[str, Any] = {"excluded_periods": int((rows & m.near_contact).sum()), "periods": int(rows.sum())}
+    for suffix, sel in (("", kept), ("_all", rows)):
+        acc, jerk = _max_abs(m.acceleration, sel), _max_abs(m.jerk, sel)
+        ra, rj = _ratios(acc, limits.acceleration), _ratios(jerk, limits.jerk)
+        out |= {
+            f"max_abs_acceleration{suffix}": acc,
+            f"max_abs_jerk{suffix}": jerk,
+            f"acceleration_ratio{suffix}": ra,
+            f"jerk_ratio{suffix}": rj,
+            f"max_acceleration_ratio{suffix}": _largest(ra),
+            f"max_jerk_ratio{suffix}": _largest(rj),
+        }
+    return out
+
+
+def torque_rate_figures(m: Motion, rows: NDArray[np.bool_]) -> dict[str, Any]:
+    per_joint = _max_abs(m.torque_rate, rows)
+    return {"per_joint": per_joint, "max": _largest(per_joint)}
+
+
+def approach_start_after(record: dict[str, Array], t_m: float) -> int | None:
+    """The first row after t_m that starts an approach (phase 3 after a row that was not), or None."""
+    phase = record["phase"]
+    starts = np.flatnonzero((phase[1:] == APPROACH_PHASE) & (phase[:-1] != APPROACH_PHASE)) + 1
+    later = starts[record["t"][starts] > t_m]
+    return int(later[0]) if len(later) else None
+
+
+def quasi_static_bound(hold_before: Sequence[float], hold_after: Sequence[float]) -> list[float]:
+    """Per joint, the largest |τ| a quasi-static move between the two holds may show: 1.1 × the larger hold + 2 N·m."""
+    return [
+        QUASI_STATIC_FACTOR * max(b, a) + QUASI_STATIC_MARGIN_NM for b, a in zip(hold_before, hold_after, strict=True)
+    ]
+
+
+def transition_figures(record: dict[str, Array], t_m: float, m: Motion, limits: MotionLimits) -> dict[str, Any] | None:
+    """The reconfiguration after t_m, to the first approach that starts after it (None without one)."""
+    t = record["t"]
+    e = approach_start_after(record, t_m)
+    if e is None:
+        return None
+    end = float(t[e])
+    rows = (t >= t_m) & (t < end)
+    if not rows.any():
+        return None
+    tau = np.abs(np.stack([record[f"tau[{i}]"] for i in range(1, JOINTS + 1)], axis=1))
+    dq = np.stack([record[f"dq_star[{i}]"] for i in range(1, JOINTS + 1)], axis=1)
+    # w settles: the first row from which it stays within 1 % of its value at the end, through the end.
+    w = record["w"]
+    span = np.flatnonzero((t >= t_m) & (t <= end))
+    off = np.abs(w[span] - w[e]) > SETTLE_FRACTION * abs(w[e])
+    settled = span[np.flatnonzero(off)[-1] + 1] if off.any() else span[0]
+    deviation = np.linalg.norm(
+        np.stack([record[f"tool.position[{i}]"] - record[f"reference.position[{i}]"] for i in (1, 2, 3)], axis=1),
+        axis=1,
+    )
+
+    def hold(a: float, b: float) -> list[float]:
+        sel = (t >= a) & (t < b)
+        return tau[sel].mean(axis=0).tolist() if sel.any() else [math.nan] * JOINTS
+
+    before, after = hold(t_m - HOLD_S, t_m), hold(end - HOLD_S, end)
+    peak = tau[rows].max(axis=0).tolist()
+    bound = quasi_static_bound(before, after)
+    motion = motion_figures(m, rows, limits)
+    return {
+        "start_s": t_m,
+        "end_s": end,
+        "duration_s": end - t_m,
+        "settle_s": float(t[settled]) - t_m,
+        "w_end": float(w[e]),
+        "max_tool_deviation_m": float(deviation[rows].max()),
+        "max_tool_vz_mps": float(np.abs(record["tool.velocity[3]"][rows]).max()),
+        "acceleration_ratio": motion["acceleration_ratio"],
+        "jerk_ratio": motion["jerk_ratio"],
+        "max_acceleration_ratio": motion["max_acceleration_ratio"],
+        "max_jerk_ratio": motion["max_jerk_ratio"],
+        "excluded_periods": motion["excluded_periods"],
+        "max_torque_rate": torque_rate_figures(m, rows),
+        "peak_abs_tau": peak,
+        "hold_before": before,
+        "hold_after": after,
+        "quasi_static_bound": bound,
+        "quasi_static": [bool(p <= b) for p, b in zip(peak, bound, strict=True)],
+        "joint_moving_most": int(np.argmax(np.abs(dq[rows]).max(axis=0))) + 1,
+    }
+
+
+def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float], motion: MotionLimits) -> dict[str, Any]:
+    """Per phase: peak |τ| over the impact windows (`peak_abs_tau`) and over the whole phase (`peak_abs_tau_phase`,
+    the transition included), the largest torque rate, the reference's acceleration and jerk against `motion`'s
+    limits, the impacts, the tool's z tracking; for the phase after t_m its `transition`."""
     rec = loop.record
     t = rec["t"]
     tau = np.stack([rec[f"tau[{i}]"] for i in range(1, JOINTS + 1)], axis=1)
-    impacts = group_impacts(cut_contacts(loop.physics))
+    contacts = cut_contacts(loop.physics)
+    impacts = group_impacts(contacts)
+    moving = motion_of(rec, contacts)
     phases: dict[str, Any] = {}
     for name in ("without", "with"):
         mine = [i for i in impacts if phase_of(i.first.t_on, schedule.t_m) == name]
@@ -478,7 +650,8 @@ def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float]) -> dict[str
         for i in mine:
             window |= (t >= i.first.t_on - WINDOW_BEFORE_S) & (t <= i.first.t_off + WINDOW_AFTER_S)
         without = t < schedule.t_m if schedule.t_m is not None else np.full(len(t), True)
-        in_phase = without if name == "without" else ~without
+        whole = without if name == "without" else ~without
+        in_phase = whole.copy()
         if schedule.t_m is not None and name == "with":
             in_phase &= t >= schedule.t_m + 1.0  # after the β ramp
         # Tracking of z away from contacts (the surface, not the controller, stops the tool there).
@@ -509,6 +682,9 @@ def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float]) -> dict[str
         relative = loads / np.asarray(limits)[None, :]
         phases[name] = {
             "peak_abs_tau": np.max(np.abs(tau[window]), axis=0).tolist(),
+            "peak_abs_tau_phase": np.max(np.abs(tau[whole]), axis=0).tolist(),
+            "max_torque_rate": torque_rate_figures(moving, whole),
+            "motion": motion_figures(moving, whole, motion),
             "impacts": entries,
             "ee_z_rms_error_m": float(np.sqrt(np.mean(ez**2))) if len(ez) else math.nan,
             "tau_impact_peak_mean": loads.mean(axis=0).tolist(),
@@ -516,7 +692,91 @@ def analyse(loop: Loop, schedule: Schedule, limits: Sequence[float]) -> dict[str
             "tau_impact_spread_cv": float(np.std(loads.mean(axis=0)) / np.mean(loads.mean(axis=0))),
             "force_error_rel": [abs(e["peak_force_N"] - e["desired_force_N"]) / e["desired_force_N"] for e in entries],
         }
+        if name == "with" and schedule.t_m is not None:
+            phases[name]["transition"] = transition_figures(rec, schedule.t_m, moving, motion)
     return phases
+
+
+def _check(ok: bool | None, value: float | None, limit: float | None, what: str) -> dict[str, Any]:
+    return {"ok": ok, "value": value, "limit": limit, "what": what}
+
+
+def run_checks(phases: dict[str, Any]) -> dict[str, Any]:
+    """The run's checks, each computed from `analyse`'s numbers: `ok` (None where the run lacks what it needs:
+    a phase, the transition) beside the `value` it was decided on and the `limit`."""
+    ps = list(phases.values())
+    wo, wi = phases.get("without"), phases.get("with")
+    tr = wi.get("transition") if wi is not None else None
+    slack = 1.0 + LIMIT_TOLERANCE
+    out: dict[str, Any] = {}
+
+    def worst(key: str) -> float | None:
+        vals = [p["motion"][key] for p in ps if math.isfinite(p["motion"][key])]
+        return max(vals) if vals else None
+
+    for kind, symbol in (("acceleration", "q̈*"), ("jerk", "q⃛*")):
+        v = worst(f"max_{kind}_ratio")
+        out[f"{kind}_within_limits"] = _check(
+            None if v is None else v <= slack,
+            v,
+            slack,
+            f"max |{symbol}_i| / limit_i over both phases, the periods within {CONTACT_MARGIN_PERIODS} of a contact "
+            "left out",
+        )
+    rates = [p["max_torque_rate"]["max"] for p in ps if math.isfinite(p["max_torque_rate"]["max"])]
+    r = max(rates) if rates else None
+    out["torque_rate_within_limit"] = _check(
+        None if r is None else r <= TORQUE_RATE_LIMIT * slack,
+        r,
+        TORQUE_RATE_LIMIT * slack,
+        "max |Δτ_i|/Δt over both phases [N·m/s]",
+    )
+    d = tr["max_tool_deviation_m"] if tr is not None else None
+    out["tool_deviation_within_0p5mm"] = _check(
+        None if d is None else d <= TOOL_DEVIATION_LIMIT_M,
+        d,
+        TOOL_DEVIATION_LIMIT_M,
+        "max |tool − reference| through the transition [m]",
+    )
+    t2 = (wo["peak_abs_tau_phase"][1], wi["peak_abs_tau_phase"][1]) if wo is not None and wi is not None else None
+    out["whole_phase_tau2_lower_with"] = _check(
+        None if t2 is None else t2[1] < t2[0],
+        None if t2 is None else t2[1],
+        None if t2 is None else t2[0],
+        "peak |τ2| over the whole phase with pre-configuration (the transition included) [N·m], below the "
+        "phase without (the limit)",
+    )
+    q = None
+    if tr is not None:
+        q = max(p / b for p, b in zip(tr["peak_abs_tau"], tr["quasi_static_bound"], strict=True))
+    out["quasi_static_all_joints"] = _check(
+        None if tr is None else all(tr["quasi_static"]),
+        q,
+        1.0,
+        f"max over joints of the transition's peak |τ_i| / ({QUASI_STATIC_FACTOR} × max(hold before, hold after) + "
+        f"{QUASI_STATIC_MARGIN_NM} N·m)",
+    )
+    errors = [e for p in ps for e in p["force_error_rel"]]
+    fe = max(errors) if errors else None
+    out["force_errors_within_3pct"] = _check(
+        None if fe is None else fe <= FORCE_ERROR_LIMIT,
+        fe,
+        FORCE_ERROR_LIMIT,
+        "the worst |peak − desired| / desired over every impact",
+    )
+    red = None
+    if wo is not None and wi is not None and wo["peak_abs_tau"][1] > 0:
+        red = 1.0 - wi["peak_abs_tau"][1] / wo["peak_abs_tau"][1]
+    out["impact_window_tau2_reduction"] = _check(
+        None, red, None, "1 − with / without of the peak |τ2| over the impact windows (a figure, not a pass/fail)"
+    )
+    out["impact_window_tau2_reduction_at_least_24pct"] = _check(
+        None if red is None else red >= TAU2_REDUCTION_MIN,
+        red,
+        TAU2_REDUCTION_MIN,
+        "the impact-window τ2 reduction, at least about the paper's (1 − 22.09 / 29.05 = 0.2396)",
+    )
+    return out
 
 
 # -- reports -------------------------------------------------------------------------------------------------
@@ -528,9 +788,17 @@ def impacts_mean(phase: dict[str, Any], key: str, joint: int | None = None) -> f
     return float(np.mean([e[key][joint] / e["peak_force_N"] for e in phase["impacts"]]))
 
 
-def figure(path: Path, loop: Loop, schedule: Schedule, title: str, sim_name: str = "MuJoCo") -> None:
+def figure(
+    path: Path,
+    loop: Loop,
+    schedule: Schedule,
+    title: str,
+    sim_name: str = "MuJoCo",
+    transition: dict[str, Any] | None = None,
+) -> None:
     """Fig. 4/5's rows: joint torques; impact force with the desired levels; tool z and its reference; tool z
-    velocity and its reference; plus w(t). t_m is marked."""
+    velocity and its reference; plus w(t). t_m is marked; with a `transition` (analyse's) it is shaded on every
+    panel, and a last panel shows q̇* of the joint that moves most in it."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -538,7 +806,8 @@ def figure(path: Path, loop: Loop, schedule: Schedule, title: str, sim_name: str
 
     rec = loop.record
     t = rec["t"]
-    fig, ax = plt.subplots(5, 1, figsize=(12, 13), sharex=True)
+    panels = 6 if transition is not None else 5
+    fig, ax = plt.subplots(panels, 1, figsize=(12, 2.6 * panels), sharex=True)
     for i in range(1, JOINTS + 1):
         ax[0].plot(t, rec[f"tau[{i}]"], lw=0.7, label=f"τ{i}")
     ax[0].set_ylabel("τ [N·m]")
@@ -562,11 +831,20 @@ def figure(path: Path, loop: Loop, schedule: Schedule, title: str, sim_name: str
     ax[3].legend(fontsize=8, loc="upper right")
     ax[4].plot(t, rec["w"], lw=0.8, color="C4")
     ax[4].set_ylabel("w (eq. 12)")
-    ax[4].set_xlabel("t [s]")
+    if transition is not None:
+        j = int(transition["joint_moving_most"])
+        ax[5].plot(
+            t, rec[f"dq_star[{j}]"], lw=0.8, color="C5", label=f"q̇*_{j} of joint {j}, the one that moves most after t_m"
+        )
+        ax[5].set_ylabel("q̇* [rad/s]")
+        ax[5].legend(fontsize=8, loc="upper right")
+    ax[-1].set_xlabel("t [s]")
     for a in ax:
         a.grid(alpha=0.3)
         if schedule.t_m is not None:
             a.axvline(schedule.t_m, color="k", lw=1.2, ls="-.")
+        if transition is not None:
+            a.axvspan(transition["start_s"], transition["end_s"], color="0.85", alpha=0.6, lw=0, zorder=0)
     if schedule.t_m is not None:
         ax[0].annotate("t_m", (schedule.t_m, ax[0].get_ylim()[1]), ha="left", va="top")
     fig.suptitle(title)
@@ -621,12 +899,27 @@ def summary_md(summary: dict[str, Any]) -> str:
     def per_newton(p: dict[str, Any], j: int) -> float:
         return impacts_mean(p, "tau_impact_peak", j)
 
+    def whole(p: dict[str, Any], j: int) -> float:
+        return float(p["peak_abs_tau_phase"][j])
+
+    def motion(p: dict[str, Any], key: str) -> str:
+        m = p["motion"]
+        return f"{fmt(m[key], 3)} / {fmt(m[key + '_all'], 3)}"
+
     lines += [
         "| quantity | paper, exp. 1: without → with | simulation: without | simulation: with |",
         "|---|---|---|---|",
-        f"| peak abs τ2 over the impact windows [N·m] | 29.05 → 22.09 | {fmt(peak(wo, 1))} | {fmt(peak(wi, 1))} |",
-        f"| peak abs τ3 over the impact windows [N·m] | 2.53 → 10.48 | {fmt(peak(wo, 2))} | {fmt(peak(wi, 2))} |",
+        f"| peak abs τ2 over the whole phase [N·m] | 29.05 → 22.09 | {fmt(whole(wo, 1))} | {fmt(whole(wi, 1))} |",
+        f"| peak abs τ2 over the impact windows [N·m] | — | {fmt(peak(wo, 1))} | {fmt(peak(wi, 1))} |",
+        f"| peak abs τ3 over the whole phase [N·m] | 2.53 → 10.48 | {fmt(whole(wo, 2))} | {fmt(whole(wi, 2))} |",
+        f"| peak abs τ3 over the impact windows [N·m] | — | {fmt(peak(wo, 2))} | {fmt(peak(wi, 2))} |",
+        f"| peak abs τ4 over the whole phase [N·m] | — | {fmt(whole(wo, 3))} | {fmt(whole(wi, 3))} |",
         f"| peak abs τ4 over the impact windows [N·m] | — | {fmt(peak(wo, 3))} | {fmt(peak(wi, 3))} |",
+        f"| largest torque rate over the whole phase [N·m/s] (limit {TORQUE_RATE_LIMIT:g}) | — "
+        f"| {fmt(wo['max_torque_rate']['max'], 1)} | {fmt(wi['max_torque_rate']['max'], 1)} |",
+        f"| max abs(q̈*)/limit over the joints, contacts ±{CONTACT_MARGIN_PERIODS} periods left out / all periods | — "
+        f"| {motion(wo, 'max_acceleration_ratio')} | {motion(wi, 'max_acceleration_ratio')} |",
+        f"| max abs(q⃛*)/limit, the same | — | {motion(wo, 'max_jerk_ratio')} | {motion(wi, 'max_jerk_ratio')} |",
         f"| impacts | 9 + 9 | {len(wo['impacts'])} | {len(wi['impacts'])} |",
         f"| force error, mean / worst [%] | 'better adherence with' | {fmt(mean_err(wo), 1)} / {fmt(worst_err(wo), 1)}"
         f" | {fmt(mean_err(wi), 1)} / {fmt(worst_err(wi), 1)} |",
@@ -648,6 +941,8 @@ def summary_md(summary: dict[str, Any]) -> str:
         "",
     ]
     lines += findings(wo, wi, sim_name)
+    lines += transition_md(wi.get("transition"), summary.get("limits"))
+    lines += checks_md(summary.get("checks"))
     lines += [
         "",
         "## Impacts",
@@ -673,20 +968,100 @@ def summary_md(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def transition_md(tr: dict[str, Any] | None, limits: dict[str, Any] | None) -> list[str]:
+    """The summary's section on the reconfiguration after t_m (nothing without one)."""
+    if tr is None:
+        return []
+
+    def joints(xs: Sequence[float], digits: int = 3) -> str:
+        return ", ".join(fmt(float(x), digits) for x in xs)
+
+    rate = tr["max_torque_rate"]
+    lines = [
+        "",
+        "## The reconfiguration after t_m",
+        "",
+        f"From t_m = {tr['start_s']:.3f} s to the start of the first approach after it, {tr['end_s']:.3f} s: "
+        f"{tr['duration_s']:.3f} s (shaded in the figure; it includes the move to the next pre-impact pose). "
+        f"w settles within {100 * SETTLE_FRACTION:g} % of its value at the end ({tr['w_end']:.4g}) "
+        f"{tr['settle_s']:.3f} s after t_m.",
+        "",
+        f"- max distance of the tool from its reference: {fmt(1e3 * tr['max_tool_deviation_m'], 3)} mm; max abs "
+        f"tool v_z {fmt(1e3 * tr['max_tool_vz_mps'], 2)} mm/s",
+        f"- max abs(q̈*_i)/limit_i per joint: {joints(tr['acceleration_ratio'])} (largest "
+        f"{fmt(tr['max_acceleration_ratio'], 3)})",
+        f"- max abs(q⃛*_i)/limit_i per joint: {joints(tr['jerk_ratio'])} (largest {fmt(tr['max_jerk_ratio'], 3)})",
+        f"- largest torque rate: {fmt(rate['max'], 1)} N·m/s (limit {TORQUE_RATE_LIMIT:g}); per joint "
+        f"{joints(rate['per_joint'], 1)}",
+        f"- the joint that moves most (max abs q̇*): joint {tr['joint_moving_most']}",
+    ]
+    if tr["excluded_periods"]:
+        lines.append(f"- {tr['excluded_periods']} periods near a contact left out of the q̈*, q⃛* figures")
+    if limits is not None:
+        lines.append(
+            f"- limits (from {limits['motion']['source']}): acceleration {joints(limits['motion']['acceleration'], 1)}"
+            f" rad/s², jerk {joints(limits['motion']['jerk'], 0)} rad/s³"
+        )
+    lines += [
+        "",
+        f"Quasi-static: the transition's peak abs τ_i within {QUASI_STATIC_FACTOR:g} × the larger of the mean abs "
+        f"τ_i held over the {HOLD_S:g} s before t_m and before the end, + {QUASI_STATIC_MARGIN_NM:g} N·m.",
+        "",
+        "| joint | hold before [N·m] | hold after [N·m] | transition peak [N·m] | bound [N·m] | ok |",
+        "|---|---|---|---|---|---|",
+    ]
+    for j in range(JOINTS):
+        lines.append(
+            f"| {j + 1} | {fmt(tr['hold_before'][j])} | {fmt(tr['hold_after'][j])} | {fmt(tr['peak_abs_tau'][j])} "
+            f"| {fmt(tr['quasi_static_bound'][j])} | {'yes' if tr['quasi_static'][j] else 'NO'} |"
+        )
+    return lines
+
+
+def checks_md(checks: dict[str, Any] | None) -> list[str]:
+    """The summary's list of `run_checks`."""
+    if not checks:
+        return []
+    lines = ["", "## Checks", ""]
+    for name, c in checks.items():
+        verdict = {True: "pass", False: "FAIL", None: "—"}[c["ok"]]
+        value = "—" if c["value"] is None else f"{c['value']:.6g}"
+        limit = "" if c["limit"] is None else f", limit {c['limit']:.7g}"
+        lines.append(f"- `{name}`: {verdict} (value {value}{limit}): {c['what']}")
+    return lines
+
+
 def findings(wo: dict[str, Any], wi: dict[str, Any], sim_name: str = "MuJoCo") -> list[str]:
     """Plain statements computed from the numbers (no sentence here is fixed in advance)."""
     out = []
-    t2 = (wo["peak_abs_tau"][1], wi["peak_abs_tau"][1])
-    t3 = (wo["peak_abs_tau"][2], wi["peak_abs_tau"][2])
-    d2 = "falls" if t2[1] < t2[0] else "rises"
-    d3 = "rises" if t3[1] > t3[0] else "falls"
-    agree2 = "as in the paper" if t2[1] < t2[0] else "unlike the paper (29.05 → 22.09)"
-    agree3 = "as in the paper" if t3[1] > t3[0] else "unlike the paper (2.53 → 10.48)"
+
+    def trend(key: str) -> str:
+        t2 = (wo[key][1], wi[key][1])
+        t3 = (wo[key][2], wi[key][2])
+        d2 = "falls" if t2[1] < t2[0] else "rises"
+        d3 = "rises" if t3[1] > t3[0] else "falls"
+        agree2 = "as in the paper" if t2[1] < t2[0] else "unlike the paper (29.05 → 22.09)"
+        agree3 = "as in the paper" if t3[1] > t3[0] else "unlike the paper (2.53 → 10.48)"
+        return (
+            f"peak abs τ2 {d2} from {t2[0]:.2f} to {t2[1]:.2f} N·m ({agree2}); abs τ3 {d3} from {t3[0]:.2f} to "
+            f"{t3[1]:.2f} N·m ({agree3})"
+        )
+
     out.append(
-        f"- Peak abs τ2 over the impact windows {d2} from {t2[0]:.2f} to {t2[1]:.2f} N·m ({agree2}); "
-        f"abs τ3 {d3} from {t3[0]:.2f} to {t3[1]:.2f} N·m ({agree3}). These peaks are dominated by the static "
-        "torque of the posture (gravity and the held rotor), which pre-configuration changes."
+        f"- Over the whole phase, transition included, {trend('peak_abs_tau_phase')}. Over the impact windows "
+        f"alone, {trend('peak_abs_tau')}. These peaks are dominated by the static torque of the posture (gravity "
+        "and the held rotor), which pre-configuration changes."
     )
+    tr = wi.get("transition")
+    if tr is not None:
+        t2, phase2 = tr["peak_abs_tau"][1], wi["peak_abs_tau_phase"][1]
+        where = "the largest of the phase" if t2 >= phase2 else f"below the phase's largest, {phase2:.2f} N·m"
+        out.append(
+            f"- The reconfiguration after t_m ({tr['duration_s']:.2f} s to the next approach) peaks at abs τ2 "
+            f"{t2:.2f} N·m, {where}; its reference q̇* reaches {tr['max_acceleration_ratio']:.3f} of the acceleration "
+            f"and {tr['max_jerk_ratio']:.3f} of the jerk limits, and the tool stays within "
+            f"{1e3 * tr['max_tool_deviation_m']:.3f} mm of its reference."
+        )
     own = (float(np.mean(wo["tau_impact_peak_mean"])), float(np.mean(wi["tau_impact_peak_mean"])))
     j2 = (wo["tau_impact_peak_mean"][1], wi["tau_impact_peak_mean"][1])
     pn = [impacts_mean(p, "tau_impact_peak", 1) for p in (wo, wi)]
@@ -743,6 +1118,81 @@ def effort_limits(urdf: Path = DEFAULT_URDF) -> list[float]:
     if len(limits) != JOINTS or not all(math.isfinite(x) and x > 0 for x in limits):
         raise ExperimentError(f"{urdf}: expected {JOINTS} finite effort limits, got {limits}")
     return limits
+
+
+@dataclass(frozen=True)
+class MotionLimits:
+    """The joint acceleration and jerk limits of a run's HQP (the FMU's `bounds.acceleration[i]`, `bounds.jerk[i]`)."""
+
+    acceleration: list[float]  # rad/s², +inf for none
+    jerk: list[float]  # rad/s³
+    source: str  # where they were read
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"acceleration": self.acceleration, "jerk": self.jerk, "source": self.source}
+
+
+def fmu_start_values(fmu: Path) -> dict[str, float]:
+    """The `start` of every Real (FMI 2 `ScalarVariable/Real`, FMI 3 `Float64`) in the FMU's modelDescription.xml."""
+    import xml.etree.ElementTree as ET
+
+    try:
+        with zipfile.ZipFile(fmu) as z:
+            root = ET.fromstring(z.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ET.ParseError) as e:
+        raise ExperimentError(f"{fmu}: cannot read its modelDescription.xml ({e})") from e
+    starts: dict[str, float] = {}
+    for sv in root.iter("ScalarVariable"):
+        real = sv.find("Real")
+        name = sv.get("name")
+        if name is not None and real is not None and real.get("start") is not None:
+            starts[name] = float(str(real.get("start")))
+    for var in root.iter("Float64"):
+        name, start = var.get("name"), var.get("start")
+        if name is not None and start is not None:
+            starts[name] = float(start)
+    return starts
+
+
+def motion_limits(run: Path) -> MotionLimits:
+    """The acceleration and jerk limits the run's FMU uses: each `bounds.acceleration[i]`, `bounds.jerk[i]` from the
+    run file's parameters (robot `panda0`, else the first) where set there, else the start value in the
+    modelDescription.xml of the FMU it names (`fmu`). One source: the FMU's own table, never a copy kept here."""
+    doc = json.loads(run.read_text())
+    robots = doc.get("robots") or [{}]
+    robot = next((r for r in robots if r.get("id") == "panda0"), robots[0])
+    given: dict[str, Any] = robot.get("parameters") or {}
+    fmu = Path(doc["fmu"]) if "fmu" in doc else None
+    starts: dict[str, float] | None = None
+    tables: dict[str, list[float]] = {}
+    sources: set[str] = set()
+    for kind in ("acceleration", "jerk"):
+        values = []
+        for i in range(1, JOINTS + 1):
+            name = f"bounds.{kind}[{i}]"
+            if name in given:
+                values.append(float(given[name]))
+                sources.add(f"run file {run}")
+                continue
+            if starts is None:
+                starts = fmu_start_values(fmu) if fmu is not None and fmu.is_file() else {}
+            if name not in starts:
+                where = (
+                    f"the FMU {fmu} has no start value for it"
+                    if fmu is not None and fmu.is_file()
+                    else (f"its FMU {fmu} does not exist" if fmu is not None else "it names no FMU (key `fmu`)")
+                )
+                raise ExperimentError(
+                    f"{name}: the run file {run} does not set it and {where} (an FMU built before the "
+                    "acceleration/jerk bounds? rebuild it: `cargo xtask fmu`)"
+                )
+            values.append(starts[name])
+            sources.add(f"modelDescription.xml of {fmu}")
+        bad = [f"bounds.{kind}[{i + 1}] = {v}" for i, v in enumerate(values) if not v > 0]
+        if bad:
+            raise ExperimentError(f"{run}: limits must be > 0 (inf for none): {', '.join(bad)}")
+        tables[kind] = values
+    return MotionLimits(tables["acceleration"], tables["jerk"], "; ".join(sorted(sources)))
 
 
 def gains_check(out: Path, payload_kg: float, material: Material, sim: str = "mujoco") -> dict[str, Any]:
@@ -804,8 +1254,10 @@ def run_experiment(
     schedule = experiment_schedule(short)
     log(f"[{exp.name}] experiment: {schedule.duration_s:.0f} s simulated, t_m = {schedule.t_m} s ...")
     run = run_file(out / "run.json", exp.payload_kg, plant, material, gains, schedule)
+    motion = motion_limits(run)  # before the loop: an FMU without the bounds fails here, not after the run
     loop = closed_loop(out, run, plant)
-    phases = analyse(loop, schedule, effort_limits())
+    phases = analyse(loop, schedule, effort_limits(), motion)
+    checks = run_checks(phases)
     summary = {
         "experiment": exp.name,
         "payload_kg": exp.payload_kg,
@@ -831,7 +1283,9 @@ def run_experiment(
             if k in identified
         },
         "t_m_s": schedule.t_m,
+        "limits": {"motion": motion.as_dict(), "torque_rate_Nm_per_s": TORQUE_RATE_LIMIT},
         "phases": phases,
+        "checks": checks,
         "loop_wall_s": loop.wall_s,
         "commands": loop.commands,
     }
@@ -843,10 +1297,23 @@ def run_experiment(
         schedule,
         f"{exp.name}: {exp.payload_kg} kg rotor in {sim_name} (cf. the paper's Fig. {fig_number})",
         sim_name,
+        phases.get("with", {}).get("transition"),
     )
     for name, p in phases.items():
         forces = ", ".join(f"{e['peak_force_N']:.1f}/{e['desired_force_N']:.0f}" for e in p["impacts"])
-        log(f"[{exp.name}]   {name}: peak/desired N {forces}; peak abs τ2 {p['peak_abs_tau'][1]:.2f} N·m")
+        log(
+            f"[{exp.name}]   {name}: peak/desired N {forces}; peak abs τ2 {p['peak_abs_tau'][1]:.2f} N·m over the "
+            f"impact windows, {p['peak_abs_tau_phase'][1]:.2f} N·m over the whole phase"
+        )
+        tr = p.get("transition")
+        if tr is not None:
+            log(
+                f"[{exp.name}]   transition after t_m: {tr['duration_s']:.3f} s, max tool deviation "
+                f"{1e3 * tr['max_tool_deviation_m']:.3f} mm, max abs(q̈*)/limit {tr['max_acceleration_ratio']:.3f}, "
+                f"max abs(q⃛*)/limit {tr['max_jerk_ratio']:.3f}"
+            )
+    failed = [k for k, c in checks.items() if c["ok"] is False]
+    log(f"[{exp.name}]   checks: {'all pass' if not failed else 'FAILED ' + ', '.join(failed)}")
     log(f"[{exp.name}] wrote {out}/summary.json, summary.md, figure.png")
     return summary
 
@@ -981,7 +1448,8 @@ def sensitivity(a: argparse.Namespace) -> int:
         print(f"[sensitivity] {v.name} ({v.what}) ...", flush=True)
         d = out / v.name.replace(" ", "_").replace("%", "pct").replace("−", "minus").replace("+", "plus")
         run = run_file(d / "run.json", exp.payload_kg, v.plant, materials[v.friction], a.gains, schedule, v.extra)
-        phases = analyse(closed_loop(d, run, v.plant), schedule, limits)
+        motion = motion_limits(run)
+        phases = analyse(closed_loop(d, run, v.plant), schedule, limits, motion)
         rows.append((v, phases))
 
     def calibrated(mu: float) -> str:
@@ -1121,8 +1589,8 @@ def compare(mujoco_dir: Path, drake_dir: Path) -> str:
         lines += [
             "",
             "| phase | force error mean / worst, MuJoCo [%] | Drake [%] | peak abs τ1..τ7 over the impact windows, "
-            "MuJoCo [N·m] | Drake [N·m] |",
-            "|---|---|---|---|---|",
+            "MuJoCo [N·m] | Drake [N·m] | over the whole phase, MuJoCo [N·m] | Drake [N·m] |",
+            "|---|---|---|---|---|---|---|",
         ]
         for phase in ("without", "with"):
             pm, pd = m["phases"].get(phase), d["phases"].get(phase)
@@ -1133,10 +1601,14 @@ def compare(mujoco_dir: Path, drake_dir: Path) -> str:
                 e = 100.0 * np.asarray(p["force_error_rel"])
                 return f"{e.mean():.1f} / {e.max():.1f}"
 
-            def taus(p: dict[str, Any]) -> str:
-                return ", ".join(f"{x:.2f}" for x in p["peak_abs_tau"])
+            def taus(p: dict[str, Any], key: str = "peak_abs_tau") -> str:
+                # A summary written before the whole-phase figures has no `peak_abs_tau_phase`.
+                return ", ".join(f"{x:.2f}" for x in p[key]) if key in p else "—"
 
-            lines.append(f"| {phase} | {err(pm)} | {err(pd)} | {taus(pm)} | {taus(pd)} |")
+            lines.append(
+                f"| {phase} | {err(pm)} | {err(pd)} | {taus(pm)} | {taus(pd)} | {taus(pm, 'peak_abs_tau_phase')} "
+                f"| {taus(pd, 'peak_abs_tau_phase')} |"
+            )
         lines.append("")
     if not found:
         raise ExperimentError(f"no experiment has a summary.json in both {mujoco_dir} and {drake_dir}")

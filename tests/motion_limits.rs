@@ -186,7 +186,7 @@ fn worst_ratio(run: &Run, order: usize, limits: &[f64; 7], range: std::ops::Rang
         if near_contact(k) {
             continue;
         }
-        for i in 0..7 {
+        for (i, limit) in limits.iter().enumerate() {
             let d = match order {
                 1 => (run.dq_star[k][i] - run.dq_star[k - 1][i]) / DT,
                 _ => {
@@ -194,7 +194,7 @@ fn worst_ratio(run: &Run, order: usize, limits: &[f64; 7], range: std::ops::Rang
                         / (DT * DT)
                 }
             };
-            worst = worst.max(d.abs() / limits[i]);
+            worst = worst.max(d.abs() / limit);
         }
     }
     worst

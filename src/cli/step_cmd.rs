@@ -68,11 +68,19 @@ pub fn run_step(a: StepArgs) -> Result<(), Box<dyn std::error::Error>> {
     let c = &problem.constraints;
     // Each task's rows and the weight folded into them as √w (so A, b are what the QP sees).
     let pc = &ctl.scenario().preconfiguration;
-    let l2 = [
-        ("impact_measure", 1, out.diagnostics.beta),
-        ("joint_midrange", n, pc.alpha),
-        ("damping", n, ctl.scenario().damping),
-    ];
+    let l2 = match pc.formulation {
+        PreconfigurationFormulation::Paper => [
+            ("impact_measure", 1, out.diagnostics.beta),
+            ("joint_midrange", n, pc.alpha),
+            ("damping", n, ctl.scenario().damping),
+        ],
+        // Row 0 is eq. 16's, zero here; β and α are inside the request (tasks::newton_step).
+        PreconfigurationFormulation::Newton => [
+            ("unused", 1, 0.0),
+            ("newton_step", n, 1.0),
+            ("damping", n, ctl.scenario().damping),
+        ],
+    };
     let names: [&[(&str, usize, f64)]; 2] = [&[("clik", 6, 1.0)], &l2];
     let mut levels = Vec::new();
     for (k, level) in problem.levels.iter().enumerate() {
@@ -97,6 +105,7 @@ pub fn run_step(a: StepArgs) -> Result<(), Box<dyn std::error::Error>> {
         }));
     }
     let result = json!({
+        "formulation": pc.formulation,
         "tau": out.tau,
         "qdot_star": out.diagnostics.dq_star,
         "q_star": out.diagnostics.q_star,

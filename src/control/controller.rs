@@ -1057,8 +1057,8 @@ impl Controller {
                 d.hqp_status.fill(LevelStatus::NumericalError);
             }
         }
-        for i in 0..n {
-            st.ddq_star[i] = (st.dq_star[i] - previous[i]) / dt;
+        for (i, last) in previous.iter().enumerate() {
+            st.ddq_star[i] = (st.dq_star[i] - last) / dt;
             st.q_star[i] += dt * st.dq_star[i];
         }
     }

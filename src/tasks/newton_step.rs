@@ -69,7 +69,7 @@ pub fn midrange_curvature(model: &Model, direction: &DVector<f64>, alpha: f64) -
 /// The middle and half-range of a joint with finite limits (eq. 17's q̄ and s).
 fn midrange(j: &crate::multibody::Joint) -> Option<(f64, f64)> {
     let (lo, hi) = (j.limits.lower, j.limits.upper);
-    (lo.is_finite() && hi.is_finite() && hi > lo).then(|| (0.5 * (lo + hi), 0.5 * (hi - lo)))
+    (lo.is_finite() && hi.is_finite() && hi > lo).then_some((0.5 * (lo + hi), 0.5 * (hi - lo)))
 }
 
 /// `out = g − Jᵀ (J Jᵀ)⁻¹ J g`: g without its part in the row space of the 6 × n Jacobian J, i.e.
@@ -132,7 +132,7 @@ pub fn newton_speed(slope: f64, curvature: f64, budget: f64, time_constant: f64)
     if !(budget > 0.0 && slope > 0.0) {
         return 0.0;
     }
-    if !(curvature < 0.0) {
+    if curvature.is_nan() || curvature >= 0.0 {
         return budget;
     }
     let step = slope / -curvature;

@@ -65,6 +65,13 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "default": {},
     "preconfiguration": {"preconfiguration": {"active": True, "activate_at": 0.0}},
     "payload": {"payload": {"mass": 1.5, "com": [0.0, 0.0, 0.05]}},
+    "paper": {"preconfiguration": {"formulation": "paper"}},
+}
+# Level 2's rows per formulation (`preconfiguration.formulation`): eq. 16's one row, eq. 17, damping;
+# or eq. 16's row left zero, the Newton step's velocity request (src/tasks/newton_step.rs), damping.
+LEVEL_2_TASKS = {
+    "paper": [["impact_measure", [0, 1]], ["joint_midrange", [1, 8]], ["damping", [8, 15]]],
+    "newton": [["unused", [0, 1]], ["newton_step", [1, 8]], ["damping", [8, 15]]],
 }
 TARGETS = (
     None,
@@ -263,11 +270,8 @@ def test_level_1_matches_proxqp(k: int, scenario_files: dict[str, Path]) -> None
 def test_level_2_matches_proxqp(k: int, scenario_files: dict[str, Path]) -> None:
     out = step(k, scenario_files[scenario_of(k)])
     l2 = out["levels"][1]
-    assert [[t["name"], t["rows"]] for t in l2["tasks"]] == [
-        ["impact_measure", [0, 1]],
-        ["joint_midrange", [1, 8]],
-        ["damping", [8, 15]],
-    ]
+    assert [[t["name"], t["rows"]] for t in l2["tasks"]] == LEVEL_2_TASKS[out["formulation"]]
+    assert out["formulation"] == ("paper" if scenario_of(k) == "paper" else "newton")
     chi = arr(out["qdot_star"])
     viol = violation(out, chi, l2)
     assert viol <= FEAS_TOL, f"q̇* is infeasible at level 2 by {viol:.3e}"
@@ -315,12 +319,18 @@ def test_tau_is_eq_5_within_the_limits(k: int, scenario_files: dict[str, Path]) 
 
 
 def test_chained_states_exercise_clik_and_eq_16(scenario_files: dict[str, Path]) -> None:
-    """The chained states are what makes the re-solve cover CLIK tracking and eq. 16."""
-    moving = active = 0
+    """The chained states are what makes the re-solve cover CLIK tracking, eq. 16 (the paper's
+    formulation) and the Newton step's request (the default)."""
+    moving = active = paper = 0
     for k in range(N_FRESH, N_STATES):
         out = step(k, scenario_files[scenario_of(k)])
         l1, l2 = out["levels"]
         moving += float(np.linalg.norm(arr(l1["b"]))) > 1e-6
-        active += out["diagnostics"]["beta"] > 0.0 and float(np.linalg.norm(arr(l2["A"])[0])) > 0.0
+        if out["formulation"] == "paper":
+            paper += 1
+            active += out["diagnostics"]["beta"] > 0.0 and float(np.linalg.norm(arr(l2["A"])[0])) > 0.0
+        else:
+            active += out["diagnostics"]["beta"] > 0.0 and float(np.linalg.norm(arr(l2["b"])[1:8])) > 0.0
     assert moving >= 0.9 * N_CHAINED, f"only {moving} of {N_CHAINED} chained steps have b₁ ≠ 0"
-    assert active == N_CHAINED, f"only {active} of {N_CHAINED} chained steps have an active eq. 16 row"
+    assert paper > 0, "no chained step runs the paper's formulation"
+    assert active == N_CHAINED, f"only {active} of {N_CHAINED} chained steps have an active level-2 request"

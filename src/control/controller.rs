@@ -71,7 +71,7 @@ pub struct ControllerState {
     /// The integrated reference q* \[rad\].
     pub q_star: Vec<f64>,
     /// The last HQP solution q̇* [rad/s] (the centre of the next period's acceleration band;
-    /// the measured q̇ before the first step).
+    /// 0 before the first step).
     pub dq_star: Vec<f64>,
     /// The last q̈* = (q̇*ₖ − q̇*ₖ₋₁)/Δt [rad/s²] (the centre of the next period's jerk band);
     /// empty (zero) in snapshots that predate it.
@@ -590,7 +590,7 @@ impl Controller {
     ) -> Result<&StepOutput, Error> {
         self.check_inputs(t, q, dq, targets)?;
         let measured = self.measure(q, dq)?;
-        let first = self.start(t, q, dq, &measured);
+        let first = self.start(t, q, &measured);
         let resynced = self.resync(t, q);
         self.requests(t, targets)?;
         let beta = self.beta(t, targets, first);
@@ -678,16 +678,17 @@ impl Controller {
         })
     }
 
-    /// The first step starts q* at the measured q, q̇* at the measured q̇ (the first
-    /// acceleration band is centred there, so q̇* does not jump), τ at g(q) and the planner at the
-    /// tool's pose. Returns whether this is the first step.
-    fn start(&mut self, t: f64, q: &[f64], dq: &[f64], measured: &Measured) -> bool {
+    /// The first step starts q* at the measured q, q̇* and q̈* at rest (the first acceleration
+    /// band is centred on 0, so q̇* does not jump: a measured q̇ beyond the velocity or Cartesian
+    /// limits would pin the first bands outside them), τ at g(q) and the planner at the tool's
+    /// pose. Returns whether this is the first step.
+    fn start(&mut self, t: f64, q: &[f64], measured: &Measured) -> bool {
         let st = &mut self.state;
         let first = !st.initialized;
         if first {
             st.initialized = true;
             st.q_star.copy_from_slice(q);
-            st.dq_star.copy_from_slice(dq);
+            st.dq_star.fill(0.0);
             st.ddq_star.fill(0.0);
             for i in 0..self.model.nv {
                 st.tau[i] = self.g[i].clamp(-self.limiter.max[i], self.limiter.max[i]);

@@ -944,7 +944,13 @@ impl Controller {
                 project_onto_null_space(&self.measure.jacobian, &nw.grad, &mut nw.direction);
                 let norm = nw.direction.norm();
                 nw.request.fill(0.0);
-                if norm > 1e-12 * (1.0 + nw.grad.norm()) && norm.is_finite() {
+                // While an impact is under way level 2 holds the posture (the request falls to
+                // zero at its bounded rate): eq. 10 planned the approach speed from the
+                // posture at the approach's start, and a posture that kept changing would hit
+                // with another effective mass (the first impact after t_m in the experiments
+                // missed its force by −3.3 % and −4.2 % so, the 34 others by at most 2.7 %).
+                let impact_under_way = matches!(reference.phase, Phase::Approach | Phase::Press);
+                if !impact_under_way && norm > 1e-12 * (1.0 + nw.grad.norm()) && norm.is_finite() {
                     nw.direction /= norm;
                     // ∇Φᵀd̂ = ‖P∇Φ‖ for d̂ in the null space; taken as ‖d‖, not as the product,
                     // whose round-off in the row space (|∇Φ| ≫ |d| near the optimum) would

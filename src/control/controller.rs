@@ -1,5 +1,7 @@
 //! The paper's controller (Fig. 2): HQP (eq. 1) with CLIK (eq. 4) at level 1 and the
-//! pre-impact reconfiguration β·(eq. 16) + α·(eq. 17) at level 2, q̇* integrated into q*, and the
+//! pre-impact reconfiguration β·(eq. 16) + α·(eq. 17) at level 2 (by default reached by a Newton
+//! step, [`mod@crate::tasks::newton_step`]), every level within the position, velocity,
+//! acceleration and jerk bounds ([`mod@crate::tasks::limits`]), q̇* integrated into q*, and the
 //! joint impedance law (eq. 5).
 
 use super::{
@@ -188,6 +190,8 @@ pub struct Controller {
     zeros: Vec<f64>,
     lower: Vec<f64>,
     upper: Vec<f64>,
+    /// q̇* of the period before, while a step computes q̈*.
+    last_dq_star: Vec<f64>,
     newton: NewtonWorkspace,
     state: ControllerState,
     out: StepOutput,
@@ -357,6 +361,7 @@ impl Controller {
             zeros: vec![0.0; n],
             lower: vec![0.0; n],
             upper: vec![0.0; n],
+            last_dq_star: vec![0.0; n],
             newton: NewtonWorkspace {
                 grad: DVector::zeros(n),
                 direction: DVector::zeros(n),
@@ -1040,7 +1045,7 @@ impl Controller {
         let d = &mut self.out.diagnostics;
         let dt = self.scenario.control_period;
         let brake = |i: usize| 0.0f64.clamp(self.lower[i], self.upper[i]);
-        let previous = &mut self.newton.probe_q;
+        let previous = &mut self.last_dq_star;
         previous.copy_from_slice(&st.dq_star);
         match self.hqp.solve_from(&self.problem, &mut st.hqp_working_sets) {
             Ok(sol) => {

@@ -7,7 +7,9 @@
 mod support;
 
 use preimpact::algorithm::compute_mass_and_gravity;
-use preimpact::control::{Controller, PreconfigurationSettings, Scenario, Targets};
+use preimpact::control::{
+    Controller, PreconfigurationFormulation, PreconfigurationSettings, Scenario, Targets,
+};
 use preimpact::impact::{impact_measure, MeasureWorkspace};
 use preimpact::{sample_models, Data};
 use std::hint::black_box;
@@ -34,6 +36,13 @@ fn held_scenario() -> Scenario {
         },
         ..Scenario::default()
     }
+}
+
+/// [`held_scenario`] with the paper's eq. 16 at level 2 instead of the Newton step.
+fn paper_scenario() -> Scenario {
+    let mut s = held_scenario();
+    s.preconfiguration.formulation = PreconfigurationFormulation::Paper;
+    s
 }
 
 /// [`held_scenario`] with the HQP solved cold every period ([`HqpSettings::warm_start`] off).
@@ -141,6 +150,22 @@ fn main() {
         warm.ctl.output().diagnostics.impacts,
         c50 / p50
     );
+
+    // Level 2's Newton step (the default: one more evaluation of w and its gradient, at the
+    // curvature probe) against the paper's eq. 16 row, in the same run.
+    let (mut newton, mut paper) = (
+        Loop::new(held_scenario(), false),
+        Loop::new(paper_scenario(), false),
+    );
+    let [n50, e50] = interleaved(
+        [
+            "  step, level 2 Newton (default)",
+            "  step, level 2 eq. 16 (baseline)",
+        ],
+        [&mut newton, &mut paper],
+        100_000,
+    );
+    println!("    ratio Newton / eq. 16 (p50): {:.2}×", n50 / e50);
 
     // The FMU benchmark's operating point (scripts/bench_fmu.py): q held at its READY pose with
     // q̇ = 0 while q* follows the plan, so the FMU's "ours − passthrough" can be told apart into

@@ -177,7 +177,10 @@ fn a_snapshot_without_working_sets_restores_cold() {
 /// The controller's warm-started HQP (the previous period's working sets) against the cold
 /// solve of every period, the oracle: the same τ and q* to round-off over a planned impact with
 /// the robot tracking, and with the robot held still (the FMU benchmark's operating point, where
-/// bounds stay active), and fewer level-1 iterations there.
+/// bounds stay active), and fewer level-1 iterations there. Each period the cold controller
+/// starts from the warm one's state, so both solve the same problem: run side by side from the
+/// start instead, the two trajectories part by round-off that the smooth null-space motion
+/// (tasks::newton_step) lets grow, as neighbouring paths of a flow do (2.6e-7 after 1.8 s).
 #[test]
 fn warm_and_cold_hqp_controllers_agree() {
     let scenario = Scenario {
@@ -197,6 +200,7 @@ fn warm_and_cold_hqp_controllers_agree() {
         let t = k as f64 * 1e-3;
         let tracking = k < 4000;
         let pose = if tracking { q } else { held };
+        cold.restore(warm.state()).unwrap();
         let a = warm
             .step(t, &pose, &[0.0; 7], &impact_targets(1))
             .unwrap()

@@ -38,10 +38,20 @@ fn an_infeasible_level_is_reported_and_the_report_follows_every_period() {
         [LevelStatus::Infeasible; 2],
         "inconsistent constraints: every level solved on the relaxation"
     );
-    assert_eq!(
-        status(&mut ctl, 0.002, &READY),
-        [LevelStatus::Optimal; 2],
-        "back inside the limits"
+    // Back inside the limits the constraints are consistent again once q̇* has braked back
+    // within its acceleration bounds (it was being driven back from beyond the limit, and the
+    // 1 µm/s Cartesian limit holds the tool still meanwhile): within 0.2 s, and from then on
+    // every period reports optimal.
+    let report: Vec<_> = (2..400)
+        .map(|k| status(&mut ctl, k as f64 * 1e-3, &READY))
+        .collect();
+    let last_infeasible = report
+        .iter()
+        .rposition(|s| *s != [LevelStatus::Optimal; 2])
+        .map_or(0, |k| k + 1);
+    assert!(
+        last_infeasible < 200,
+        "back inside the limits, still infeasible {last_infeasible} periods later"
     );
 }
 

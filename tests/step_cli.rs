@@ -57,8 +57,12 @@ fn step_prints_what_defines_each_level() {
     for i in 0..7 {
         assert!(lower[i] - 1e-12 <= dq_star[i] && dq_star[i] <= upper[i] + 1e-12);
     }
+    // The default level 2 is the Newton step (tasks::newton_step): eq. 16's row is left zero.
+    assert_eq!(out["formulation"], "newton");
     let tasks = levels[1]["tasks"].as_array().unwrap();
-    assert_eq!(tasks[0]["name"], "impact_measure");
+    assert_eq!(tasks[0]["name"], "unused");
+    assert_eq!(tasks[1]["name"], "newton_step");
+    assert!(numbers(&levels[1]["A"][0]).iter().all(|&a| a == 0.0));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -142,7 +146,8 @@ fn simulate_runs_a_scheduled_impact() {
     let head: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
     let (force, fhat) = (col("force"), col("fhat_z"));
-    assert_eq!(col("tau_ext7"), head.len() - 1);
+    assert_eq!(col("dq_star1"), col("tau_ext7") + 1);
+    assert_eq!(col("tool_error"), head.len() - 1);
     let (mut peak, mut peak_hat, mut free) = (0.0_f64, 0.0_f64, 0.0_f64);
     for line in text.lines().skip(1) {
         let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();

@@ -385,10 +385,12 @@ mod tests {
         i.exit_initialization().unwrap();
         let tau1 = Vr::Tau1 as u32;
         let g1 = i.model.get_real(tau1).unwrap();
-        // Push the measured q away from q*: the impedance torque ramps away from g.
+        // After a first step (q* starts at q), push the measured q away from q*: the impedance
+        // torque ramps away from g.
+        i.do_step(0.0, 0.001).unwrap();
         let q1 = i.model.get_real(Vr::Q1 as u32).unwrap();
         i.model.set_real(Vr::Q1 as u32, q1 + 0.2).unwrap();
-        for k in 0..20 {
+        for k in 1..21 {
             i.do_step(k as f64 * 0.001, 0.001).unwrap();
         }
         let before = i.model.get_real(tau1).unwrap();

@@ -165,7 +165,7 @@ mod tests {
         // A concave Φ with curvature −4 and slope 2 is 0.5 from its maximum.
         let (slope, kappa, t) = (2.0, -4.0, 0.5);
         // A large budget: the request is the Newton step over T, the exponential approach.
-        let near = newton_speed(slope, kappa, 100.0, t);
+        let near = newton_speed(slope, kappa, 1e4, t);
         assert!((near - 0.5 / t).abs() < 1e-6, "{near}");
         // A small budget caps it.
         assert!((newton_speed(slope, kappa, 0.1, t) - 0.1).abs() < 1e-6);

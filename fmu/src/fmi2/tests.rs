@@ -734,9 +734,10 @@ fn a_panic_never_crosses_the_abi_and_is_fatal() {
     }
 }
 
-/// Issue 9, item 1: `hqp_status` follows the solver every period. Joints 1, 3, 5 and 7 beyond
-/// their limits must each turn back at v̄, faster together than the Cartesian limit allows:
-/// the constraints of eq. 1 are inconsistent and every level reports infeasible (code 1).
+/// Issue 9, item 1: `hqp_status` follows the solver every period. Joints 1, 3, 5 and 7 held
+/// beyond their limits are driven back, accelerating within their acceleration bounds to v̄,
+/// and together soon faster than the Cartesian limit allows: the constraints of eq. 1 are then
+/// inconsistent and every level reports infeasible (code 1).
 #[test]
 fn hqp_status_reports_an_infeasible_level() {
     let log = log();
@@ -759,11 +760,12 @@ fn hqp_status_reports_an_infeasible_level() {
             fmi2OK
         );
     }
-    unsafe {
-        assert_eq!(fmi2DoStep(c, 0.002, 0.001, 0), fmi2OK);
-        assert_eq!(status(c), [1, 1], "infeasible beyond the limits");
-        fmi2FreeInstance(c);
-    }
+    let infeasible = (2..400).find(|&k| {
+        assert_eq!(unsafe { fmi2DoStep(c, k as f64 * 0.001, 0.001, 0) }, fmi2OK);
+        status(c) == [1, 1]
+    });
+    assert!(infeasible.is_some(), "infeasible beyond the limits");
+    unsafe { fmi2FreeInstance(c) };
 }
 
 /// g(q) of the shipped Panda (the oracle of the initial outputs).

@@ -263,14 +263,17 @@ fn the_papers_eq_16_still_runs_on_the_velocity_bounds_and_stops_abruptly() {
     // velocity bound (velocity_scale × 2.175 rad/s) and stops far above its acceleration limit.
     let run = reconfiguration(PreconfigurationFormulation::Paper, false);
     let (start, end) = ((T_M / DT) as usize, first_approach(&run));
-    let bound = 0.5 * 2.175;
-    let on_bound = run.dq_star[start..end]
-        .iter()
-        .filter(|v| (v[1].abs() - bound).abs() < 1e-9)
-        .count();
+    // Periods in which joint 2 sits on its velocity bound (velocity_scale × 2.175 rad/s).
+    let on_bound = |run: &Run, end: usize| {
+        run.dq_star[start..end]
+            .iter()
+            .filter(|v| (v[1].abs() - 0.5 * 2.175).abs() < 1e-9)
+            .count()
+    };
+    let periods = on_bound(&run, end);
     assert!(
-        on_bound > 100,
-        "joint 2 on its velocity bound for {on_bound} periods"
+        periods > 100,
+        "joint 2 on its velocity bound for {periods} periods"
     );
     let acc = worst_ratio(&run, 1, &PANDA_MAX_ACCELERATION, start..end);
     assert!(acc > 5.0, "the paper's stop: max |q̈*| / limit = {acc}");
@@ -279,12 +282,9 @@ fn the_papers_eq_16_still_runs_on_the_velocity_bounds_and_stops_abruptly() {
     let end = first_approach(&limited);
     let acc = worst_ratio(&limited, 1, &PANDA_MAX_ACCELERATION, start..end);
     assert!(acc <= 1.0 + 1e-9, "max |q̈*| / limit = {acc}");
-    let on_bound = limited.dq_star[start..end]
-        .iter()
-        .filter(|v| (v[1].abs() - bound).abs() < 1e-9)
-        .count();
+    let periods = on_bound(&limited, end);
     assert!(
-        on_bound > 100,
-        "joint 2 on its velocity bound for {on_bound} periods"
+        periods > 100,
+        "joint 2 on its velocity bound for {periods} periods"
     );
 }

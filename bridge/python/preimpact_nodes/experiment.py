@@ -1172,7 +1172,7 @@ def motion_limits(run: Path) -> MotionLimits:
             name = f"bounds.{kind}[{i}]"
             if name in given:
                 values.append(float(given[name]))
-                sources.add(f"run file {run}")
+                sources.add(f"run file {_shown(run)}")
                 continue
             if starts is None:
                 starts = fmu_start_values(fmu) if fmu is not None and fmu.is_file() else {}
@@ -1187,7 +1187,8 @@ def motion_limits(run: Path) -> MotionLimits:
                     "acceleration/jerk bounds? rebuild it: `cargo xtask fmu`)"
                 )
             values.append(starts[name])
-            sources.add(f"modelDescription.xml of {fmu}")
+            assert fmu is not None  # starts came from it
+            sources.add(f"modelDescription.xml of {_shown(fmu)}")
         bad = [f"bounds.{kind}[{i + 1}] = {v}" for i, v in enumerate(values) if not v > 0]
         if bad:
             raise ExperimentError(f"{run}: limits must be > 0 (inf for none): {', '.join(bad)}")

@@ -875,7 +875,12 @@ impl Controller {
         write_clik_rows(&mut l1.a, &mut l1.b, 0, &clik, 1.0);
         l1.linear.fill(0.0);
         // Level 2: the measure (normalised, with the sign that makes Φ's maximum its goal), then
-        // the paper's rows or the Newton step on the same optimum.
+        // the paper's rows or the Newton step on the same optimum. The impact load is taken along
+        // the impact's normal, at q* and at the Newton step's probe alike.
+        let normal = match pc.measure {
+            PreconfigurationMeasure::Walker => Vector3::z(),
+            PreconfigurationMeasure::ImpactLoad => impact_normal(&mut st.planner, targets)?,
+        };
         let (value, grad, sign, scale) = match pc.measure {
             PreconfigurationMeasure::Walker => {
                 // With normalisation the row is eq. 16 for w/w_ref: w and ∇w scale by 1/w_ref.
@@ -887,7 +892,6 @@ impl Controller {
                 (self.measure.w, &self.measure.grad, 1.0, scale)
             }
             PreconfigurationMeasure::ImpactLoad => {
-                let normal = impact_normal(&mut st.planner, targets)?;
                 impact_load(
                     &self.model,
                     &self.data,
@@ -975,7 +979,7 @@ impl Controller {
                                 nw,
                                 pc.measure,
                                 &self.limiter.max,
-                                &impact_normal(&mut st.planner, targets)?,
+                                &normal,
                             )?;
                     }
                     let budget = budget_speed(
